@@ -1,0 +1,18 @@
+"""Shared fixtures: small datasets made on the fly."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+torch.set_num_threads(min(2, torch.get_num_threads()))
+
+
+@pytest.fixture(scope="session")
+def halfcheetah_5k(tmp_path_factory):
+    """A 5,000-step random HalfCheetah-v5 dataset written in D4RL's format."""
+    from torchrl_maple.data import collect_dataset
+
+    path = tmp_path_factory.mktemp("data") / "halfcheetah-random-5k.hdf5"
+    dataset = collect_dataset("HalfCheetah-v5", 5000, seed=0, path=path, progress=False)
+    return path, dataset
