@@ -1,0 +1,128 @@
+"""Training the dynamics ensemble: learning, early stopping, elites, save/load."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_maple.data import OfflineDataset
+from torchrl_maple.trainers.world_model import (
+    _BestWeights,
+    load_world_model,
+    save_world_model,
+    train_world_model,
+)
+
+NOISE_OBS, NOISE_REW = 0.1, 0.05
+
+
+def linear_dataset(n=3000, do=3, da=2, seed=0, env_id="linear-v0") -> OfflineDataset:
+    """``s' = s + A s + B a + N(0, 0.1^2)``, ``r = w.s + N(0, 0.05^2)``: a known noisy system."""
+    g = torch.Generator().manual_seed(seed)
+    a_mat = 0.3 * torch.randn(do, do, generator=torch.Generator().manual_seed(99))
+    b_mat = 0.5 * torch.randn(da, do, generator=torch.Generator().manual_seed(98))
+    w = torch.randn(do, generator=torch.Generator().manual_seed(97))
+    obs = torch.randn(n, do, generator=g)
+    act = torch.rand(n, da, generator=g) * 2 - 1
+    nxt = obs + obs @ a_mat + act @ b_mat + NOISE_OBS * torch.randn(n, do, generator=g)
+    rew = (obs @ w + NOISE_REW * torch.randn(n, generator=g)).unsqueeze(-1)
+    false = torch.zeros(n, 1, dtype=torch.bool)
+    data = TensorDict({
+        "observation": obs, "action": act, "prev_action": torch.zeros(n, da),
+        "episode": torch.arange(n), "step_count": torch.zeros(n, dtype=torch.long),
+        "next": {"observation": nxt, "reward": rew, "terminated": false, "truncated": ~false,
+                 "done": ~false},
+    }, [n])
+    return OfflineDataset(data=data, metadata={"env_id": env_id})
+
+
+@pytest.fixture(scope="module")
+def trained():
+    torch.manual_seed(0)
+    ds = linear_dataset()
+    model, report = train_world_model(ds, num_members=5, num_elites=3, hidden=32, layers=2,
+                                      patience=3, max_epochs=60, batch_size=64, lr=3e-3,
+                                      progress=False)
+    return ds, model, report
+
+
+def test_learns_a_noisy_linear_system_to_the_noise_floor(trained):
+    ds, model, report = trained
+    floor = (NOISE_REW**2 + 3 * NOISE_OBS**2) / 4  # mean per-dim noise variance
+    assert report["holdout_mse_elites"] < 1.6 * floor, report["holdout_mse_elites"]
+    obs, act = ds.data["observation"][:500], ds.data["action"][:500]
+    _, logvar = model(obs, act)
+    std = (0.5 * logvar[model.elites]).exp().mean(dim=(0, 1))
+    true = torch.tensor([NOISE_REW] + [NOISE_OBS] * 3)
+    assert torch.allclose(std, true, rtol=0.35), std
+    assert report["normalized_mse"] < 0.05
+
+
+def test_elites_are_the_lowest_mse_members(trained):
+    _, model, report = trained
+    mse = torch.tensor(report["holdout_mse"])
+    assert sorted(report["elites"]) == sorted(torch.argsort(mse)[:3].tolist())
+    assert model.elites.tolist() == report["elites"]
+    assert mse[report["elites"]].max() <= mse[[i for i in range(5) if i not in report["elites"]]].min()
+
+
+def test_early_stopping_restores_each_members_best_weights(trained):
+    _, _, report = trained
+    history = torch.tensor(report["history"])  # [epochs, E]
+    final = torch.tensor(report["holdout_mse"])
+    # each member ends at (within the 1% improvement rule) its best holdout MSE ever seen
+    assert (final <= history.min(0).values * 1.0102 + 1e-7).all()
+    assert torch.isclose(history, final.expand_as(history), rtol=1e-4).any(0).all()
+    # stopping: the last `patience` epochs improved no member
+    best = history[:-3].min(0).values
+    assert ((best - history[-3:]) / best <= 0.01).all() or report["epochs"] == 60
+
+
+def test_best_weights_keep_and_restore_per_member():
+    from torchrl_maple.modules import GaussianEnsemble
+
+    model = GaussianEnsemble(2, 1, num_members=3, hidden=4, layers=1)
+    keeper = _BestWeights(model, torch.tensor([1.0, 1.0, 1.0]))
+    w0 = model.trunk.output_layer.weight.detach().clone()
+    model.trunk.output_layer.weight.data += 1.0
+    improved = keeper.update(torch.tensor([0.5, 2.0, 0.995]))  # only member 0 improves > 1%
+    assert improved.tolist() == [True, False, False]
+    model.trunk.output_layer.weight.data += 1.0
+    keeper.restore()
+    w = model.trunk.output_layer.weight.detach()
+    torch.testing.assert_close(w[0], w0[0] + 1.0)
+    torch.testing.assert_close(w[1:], w0[1:])
+
+
+def test_save_load_round_trip(tmp_path, trained):
+    ds, model, _ = trained
+    path = save_world_model(tmp_path / "wm.pt", model, ds, config={"note": "test"})
+    loaded = load_world_model(path, ds)
+    obs, act = ds.data["observation"][:9], ds.data["action"][:9]
+    for a, b in zip(model(obs, act), loaded(obs, act)):
+        torch.testing.assert_close(a, b)
+    assert loaded.elites.tolist() == model.elites.tolist()
+    torch.testing.assert_close(loaded.input_std, model.input_std)
+    assert loaded.config_saved == {"note": "test"}
+
+
+def test_load_onto_mismatched_data_fails_clearly(tmp_path, trained):
+    ds, model, _ = trained
+    path = save_world_model(tmp_path / "wm.pt", model, ds)
+    with pytest.raises(ValueError, match="obs_dim=3, act_dim=2 but the dataset .* obs_dim=4"):
+        load_world_model(path, linear_dataset(n=50, do=4))
+    other = linear_dataset(n=50, seed=5)
+    load_world_model(path, other)  # same dims, other data: a warning only
+    with pytest.raises(ValueError, match="another dataset"):
+        load_world_model(path, other, strict_fingerprint=True)
+    with pytest.raises(FileNotFoundError, match="not found"):
+        load_world_model(tmp_path / "missing.pt")
+
+
+def test_bad_arguments_fail_clearly():
+    ds = linear_dataset(n=50)
+    with pytest.raises(ValueError, match="holdout_size"):
+        train_world_model(ds, num_members=2, holdout_size=50, progress=False)
+    with pytest.raises(ValueError, match="num_elites"):
+        train_world_model(ds, num_members=2, num_elites=3, progress=False)

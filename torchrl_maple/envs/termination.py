@@ -1,0 +1,82 @@
+"""Termination rules of model rollouts, keyed by environment family (MOPO/MAPLE ``static_fns``).
+
+A rule maps ``(obs [N, do], act [N, da], next_obs [N, do]) -> terminated [N, 1]`` (bool) and is
+applied to the *unclipped* predicted next state (MAPLE App. B.2.2). Users can add their own with
+:func:`register_termination`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+
+TerminationFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def hopper_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+    """Done unless finite, all ``|s'| < 100``, height ``s'[0] > 0.7`` and ``|angle s'[1]| < 0.2``."""
+    height, angle = next_obs[:, 0], next_obs[:, 1]
+    healthy = (
+        torch.isfinite(next_obs).all(-1)
+        & (next_obs.abs() < 100).all(-1)
+        & (height > 0.7)
+        & (angle.abs() < 0.2)
+    )
+    return (~healthy).unsqueeze(-1)
+
+
+def walker2d_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+    """Done unless finite, all ``|s'| < 100``, ``0.8 < height < 2.0`` and ``-1 < angle < 1``."""
+    height, angle = next_obs[:, 0], next_obs[:, 1]
+    healthy = (
+        torch.isfinite(next_obs).all(-1)
+        & (next_obs.abs() < 100).all(-1)
+        & (height > 0.8) & (height < 2.0) & (angle > -1.0) & (angle < 1.0)
+    )
+    return (~healthy).unsqueeze(-1)
+
+
+def halfcheetah_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+    """Done only if some ``|s'| >= 100`` (or the state is not finite)."""
+    bad = ~torch.isfinite(next_obs).all(-1) | (next_obs.abs() >= 100).any(-1)
+    return bad.unsqueeze(-1)
+
+
+def never_terminate(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+    """Never done (the state bounds of the model env still terminate)."""
+    return torch.zeros(next_obs.shape[0], 1, dtype=torch.bool, device=next_obs.device)
+
+
+TERMINATION_RULES: dict[str, TerminationFn] = {
+    "hopper": hopper_termination,
+    "walker2d": walker2d_termination,
+    "halfcheetah": halfcheetah_termination,
+    "none": never_terminate,
+}
+"""Family name -> rule. ``ant``, ``humanoid`` etc. can be added with :func:`register_termination`."""
+
+
+def register_termination(family: str, fn: TerminationFn, *, overwrite: bool = False) -> None:
+    """Add a rule for an env family (``"hopper"``), or for a full name."""
+    key = family.lower()
+    if key in TERMINATION_RULES and not overwrite:
+        raise KeyError(f"a termination rule for {family!r} exists; pass overwrite=True to replace it")
+    TERMINATION_RULES[key] = fn
+
+
+def get_termination(name: str | TerminationFn) -> TerminationFn:
+    """The rule for ``name``: a family (``"halfcheetah"``), an env/dataset id
+    (``"HalfCheetah-v5"``, ``"hopper-medium-v2"``), or a callable returned as is."""
+    if callable(name):
+        return name
+    key = str(name).lower()
+    if key in TERMINATION_RULES:
+        return TERMINATION_RULES[key]
+    family = key.split("-")[0].replace("_", "")
+    if family in TERMINATION_RULES:
+        return TERMINATION_RULES[family]
+    raise KeyError(
+        f"no termination rule for {name!r} (known: {sorted(TERMINATION_RULES)}); "
+        "add one with torchrl_maple.envs.register_termination(family, fn) or pass a callable"
+    )

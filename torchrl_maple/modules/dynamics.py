@@ -1,0 +1,233 @@
+"""MAPLE's dynamics ensemble (paper Sec. 4.3, App. B.2.1; MOPO's probabilistic ensemble).
+
+Each member ``i`` is a Gaussian ``T_i(r, s' - s | s, a) = N(mu_i, diag(exp(lv_i)))`` over
+``[reward, delta observation]``. Inputs are standardised with the training data's statistics;
+the log-variance is kept inside learned soft bounds shared by all members::
+
+    lv = max_lv - softplus(max_lv - lv);  lv = min_lv + softplus(lv - min_lv)
+
+Rollouts (:meth:`GaussianEnsemble.sample_step`) run every member on every row, because MAPLE's
+penalty ``U = max_i ||std_i(s, a)||_2`` needs all of them, but sample only the Gaussian of the
+member each row follows. They work on row chunks with reused activation buffers, so the
+``[E, chunk, hidden]`` temporaries stay in cache and nothing is allocated per layer.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torch.nn import functional as F
+
+from torchrl_maple import keys as K
+from torchrl_maple.modules.ensemble import EnsembleLinear, EnsembleMLP
+
+PRED_MEAN = "pred_mean"
+"""Key of the ensemble's predicted mean ``[B, E, 1 + obs_dim]`` (TensorDict face)."""
+PRED_LOGVAR = "pred_logvar"
+
+
+def default_num_elites(num_members: int) -> int:
+    """MAPLE/MOPO's rule ``int(m / 7 * 5)`` (20 -> 14, 7 -> 5, 200 -> 142), at least 1."""
+    return max(1, int(num_members / 7 * 5))
+
+
+class GaussianEnsemble(nn.Module):
+    """An ensemble of ``num_members`` Gaussian dynamics models (reward first, then delta obs).
+
+    Args:
+        obs_dim: observation size ``do``.
+        act_dim: action size ``da``.
+        num_members: ``m`` (MAPLE: 20; MAPLE-200: 200; MOPO: 7).
+        num_elites: ``k``; default ``int(m / 7 * 5)``.
+        hidden: hidden width (200).
+        layers: hidden layers (4).
+        max_logvar_init: initial upper soft bound of the log-variance (0.5).
+        min_logvar_init: initial lower soft bound (-10).
+        stats: optional ``DatasetStats`` to set the input normaliser from.
+
+    Examples:
+        >>> model = GaussianEnsemble(3, 1, num_members=4, hidden=8, layers=2)
+        >>> mean, logvar = model(torch.zeros(5, 3), torch.zeros(5, 1))
+        >>> mean.shape, logvar.shape, model.elites.tolist()
+        (torch.Size([4, 5, 4]), torch.Size([4, 5, 4]), [0, 1, 2])
+    """
+
+    def __init__(
+        self, obs_dim: int, act_dim: int, *, num_members: int = 20, num_elites: int | None = None,
+        hidden: int = 200, layers: int = 4, max_logvar_init: float = 0.5,
+        min_logvar_init: float = -10.0, stats=None,
+    ):
+        super().__init__()
+        if obs_dim < 1 or act_dim < 1:
+            raise ValueError(f"obs_dim and act_dim must be >= 1, got {obs_dim}, {act_dim}")
+        num_elites = default_num_elites(num_members) if num_elites is None else int(num_elites)
+        if not 1 <= num_elites <= num_members:
+            raise ValueError(f"num_elites must be in [1, num_members={num_members}], got {num_elites}")
+        self.obs_dim, self.act_dim, self.num_members = obs_dim, act_dim, num_members
+        self.num_elites, self.hidden, self.layers = num_elites, hidden, layers
+        self.out_dim = 1 + obs_dim
+        in_dim = obs_dim + act_dim
+        self.trunk = EnsembleMLP(in_dim, 2 * self.out_dim, num_members=num_members,
+                                 hidden=hidden, layers=layers)
+        self.max_logvar = nn.Parameter(torch.full((1, 1, self.out_dim), float(max_logvar_init)))
+        self.min_logvar = nn.Parameter(torch.full((1, 1, self.out_dim), float(min_logvar_init)))
+        self.register_buffer("input_mean", torch.zeros(in_dim))
+        self.register_buffer("input_std", torch.ones(in_dim))
+        self.register_buffer("elites", torch.arange(num_elites, dtype=torch.long))
+        if stats is not None:
+            self.set_normalizer(stats)
+
+    # ------------------------------------------------------------------ configuration
+    def config(self) -> dict:
+        """The constructor arguments (saved with the weights)."""
+        return {"obs_dim": self.obs_dim, "act_dim": self.act_dim, "num_members": self.num_members,
+                "num_elites": self.num_elites, "hidden": self.hidden, "layers": self.layers}
+
+    def set_normalizer(self, stats) -> None:
+        """Input standardisation from a ``DatasetStats`` or a ``(mean, std)`` pair ``[do + da]``.
+
+        A std below 1e-12 is replaced by 1 (as the reference code does).
+        """
+        if isinstance(stats, tuple | list):
+            mean, std = (torch.as_tensor(t, dtype=torch.float32) for t in stats)
+        else:
+            mean = torch.cat([stats.obs_mean, stats.action_mean]).float()
+            std = torch.cat([stats.obs_std, stats.action_std]).float()
+        if mean.shape != self.input_mean.shape or std.shape != self.input_std.shape:
+            raise ValueError(
+                f"normaliser of shape {tuple(mean.shape)} does not fit obs_dim + act_dim = "
+                f"{self.obs_dim} + {self.act_dim}; pass the stats of a dataset with these dims"
+            )
+        self.input_mean.copy_(mean)
+        self.input_std.copy_(torch.where(std < 1e-12, torch.ones_like(std), std))
+
+    def set_elites(self, elites) -> None:
+        elites = torch.as_tensor(elites, dtype=torch.long).reshape(-1)
+        if elites.numel() != self.num_elites or elites.min() < 0 or elites.max() >= self.num_members:
+            raise ValueError(f"elites must be {self.num_elites} indices in [0, {self.num_members}), "
+                             f"got {elites.tolist()}")
+        self.elites.copy_(elites)
+
+    # ------------------------------------------------------------------ forward
+    def normalize_inputs(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[*, do] x [*, da] -> [*, do + da]`` standardised."""
+        if obs.shape[-1] != self.obs_dim or act.shape[-1] != self.act_dim:
+            raise ValueError(
+                f"GaussianEnsemble expects observation [..., {self.obs_dim}] and action "
+                f"[..., {self.act_dim}], got {tuple(obs.shape)} and {tuple(act.shape)}"
+            )
+        x = torch.cat([obs, act], dim=-1)
+        return (x - self.input_mean) / self.input_std
+
+    def bound_logvar(self, logvar: torch.Tensor) -> torch.Tensor:
+        """The soft log-variance bounds (differentiable in ``max_logvar`` and ``min_logvar``)."""
+        logvar = self.max_logvar - F.softplus(self.max_logvar - logvar)
+        return self.min_logvar + F.softplus(logvar - self.min_logvar)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``obs [B, do]`` or ``[E, B, do]``, ``act`` likewise -> ``(mean, logvar)``, ``[E, B, 1 + do]``."""
+        out = self.trunk(self.normalize_inputs(obs, act))
+        mean, logvar = out.split(self.out_dim, dim=-1)
+        return mean, self.bound_logvar(logvar)
+
+    @property
+    def output_layer(self) -> EnsembleLinear:
+        return self.trunk.output_layer
+
+    def weight_decays(self) -> list[float]:
+        """Per-layer L2 coefficients of the reference (2.5e-5, 5e-5, 7.5e-5, ..., 1e-4 output)."""
+        base = [2.5e-5, 5e-5, 7.5e-5, 7.5e-5]
+        hidden = [base[min(i, len(base) - 1)] for i in range(self.layers)]
+        return [*hidden, 1e-4]
+
+    def flops_per_row(self) -> int:
+        return self.trunk.flops_per_row()
+
+    @torch.no_grad()
+    def sample_step(
+        self, obs: torch.Tensor, act: torch.Tensor, member: torch.Tensor, *,
+        penalty_members: torch.Tensor | None = None, chunk_size: int = 512,
+        generator: torch.Generator | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One imagined step of ``N`` rows, row ``n`` following member ``member[n]``.
+
+        Args:
+            obs: ``[N, do]``; act: ``[N, da]``; member: ``[N]`` member ids.
+            penalty_members: the members the penalty maxes over (default all); ``member`` must
+                be among them. Only these members are computed.
+            chunk_size: rows per chunk (512 keeps ``[E, chunk, 200]`` in cache).
+            generator: optional RNG for the Gaussian noise.
+
+        Returns:
+            ``reward [N, 1]``, ``delta [N, do]`` sampled from the chosen member's Gaussian, and
+            ``std_norm [N, 1] = max_i ||exp(lv_i / 2)||_2`` over ``penalty_members`` (unclipped).
+        """
+        members = torch.arange(self.num_members, device=obs.device) if penalty_members is None \
+            else penalty_members.to(obs.device)
+        lut = torch.full((self.num_members,), -1, dtype=torch.long, device=obs.device)
+        lut[members] = torch.arange(members.numel(), device=obs.device)
+        pos = lut[member]
+        if (pos < 0).any():
+            raise ValueError("sample_step: some rows follow a member outside penalty_members")
+        weights = [(lin.weight[members], lin.bias[members]) for lin in self.trunk.linear_layers]
+        n_rows, e = obs.shape[0], members.numel()
+        out = obs.new_empty(n_rows, 2 * self.out_dim)
+        norm = obs.new_empty(n_rows)
+        bufs = [obs.new_empty(e, min(chunk_size, n_rows), self.hidden) for _ in range(2)]
+        for start in range(0, n_rows, chunk_size):  # a loop over row chunks, for the cache
+            rows = slice(start, start + chunk_size)
+            x = self.normalize_inputs(obs[rows], act[rows])
+            n = x.shape[0]
+            h = _ensemble_features(x, weights[:-1], [b[:, :n] for b in bufs])
+            w_out, b_out = weights[-1]
+            y = torch.baddbmm(b_out, h, w_out)  # [e, n, 2 * out]
+            logvar = self.bound_logvar(y[..., self.out_dim:])
+            norm[rows] = logvar.exp().sum(-1).amax(0)
+            idx = torch.arange(n, device=obs.device)
+            out[rows, : self.out_dim] = y[pos[rows], idx, : self.out_dim]
+            out[rows, self.out_dim:] = logvar[pos[rows], idx]
+        mean, logvar = out.split(self.out_dim, dim=-1)
+        noise = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        sample = mean.addcmul_(logvar.mul_(0.5).exp_(), noise)
+        return sample[:, :1], sample[:, 1:], norm.sqrt_().unsqueeze(-1)
+
+
+def _ensemble_features(x: torch.Tensor, weights: list, bufs: list[torch.Tensor]) -> torch.Tensor:
+    """Hidden layers of the members in ``weights`` on a shared input ``x [n, in]``, in place."""
+    w0, b0 = weights[0]
+    h = torch.baddbmm(b0, x.expand(w0.shape[0], *x.shape), w0, out=bufs[0])
+    F.silu(h, inplace=True)
+    for i, (w, b) in enumerate(weights[1:], start=1):
+        h = torch.baddbmm(b, h, w, out=bufs[i % 2])
+        F.silu(h, inplace=True)
+    return h
+
+
+class _EnsembleFace(nn.Module):
+    def __init__(self, model: GaussianEnsemble):
+        super().__init__()
+        self.model = model
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        batch = obs.shape[:-1]
+        mean, logvar = self.model(obs.reshape(-1, obs.shape[-1]), act.reshape(-1, act.shape[-1]))
+        shape = (*batch, self.model.num_members, self.model.out_dim)
+        return mean.transpose(0, 1).reshape(shape), logvar.transpose(0, 1).reshape(shape)
+
+
+def ensemble_td_module(
+    model: GaussianEnsemble, *, in_keys=(K.OBSERVATION, K.ACTION),
+    out_keys=(PRED_MEAN, PRED_LOGVAR),
+) -> TensorDictModule:
+    """A ``TensorDictModule`` reading ``observation``, ``action`` ``[*B, F]`` and writing the
+    ensemble's mean and log-variance as ``[*B, E, 1 + do]`` (member dim after the batch dims).
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> face = ensemble_td_module(GaussianEnsemble(3, 1, num_members=2, hidden=8, layers=1))
+        >>> td = face(TensorDict({"observation": torch.zeros(5, 3), "action": torch.zeros(5, 1)}, [5]))
+        >>> td["pred_mean"].shape
+        torch.Size([5, 2, 4])
+    """
+    return TensorDictModule(_EnsembleFace(model), in_keys=list(in_keys), out_keys=list(out_keys))

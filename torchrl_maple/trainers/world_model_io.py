@@ -1,0 +1,87 @@
+"""Save and load a trained world model as one file: weights, normaliser, elites, config and a
+fingerprint of the dataset it was trained on."""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+
+import torch
+
+from torchrl_maple import keys as K
+from torchrl_maple.modules.dynamics import GaussianEnsemble
+
+FORMAT = "torchrl_maple.world_model/1"
+log = logging.getLogger(__name__)
+
+
+def dataset_fingerprint(dataset) -> dict:
+    """Env id, dims, size and a SHA-256 of the transitions (observation, action, next, reward)."""
+    data = dataset.data
+    digest = hashlib.sha256()
+    for key in (K.OBSERVATION, K.ACTION, K.NEXT_OBSERVATION, K.NEXT_REWARD):
+        digest.update(data[key].float().contiguous().numpy().tobytes())
+    return {"env_id": dataset.metadata.get("env_id"), "obs_dim": dataset.observation_dim,
+            "act_dim": dataset.action_dim, "n_transitions": len(dataset),
+            "sha256": digest.hexdigest()}
+
+
+def save_world_model(path, model: GaussianEnsemble, dataset=None, config: dict | None = None) -> str:
+    """Write ``model`` (and the fingerprint of ``dataset``, and any ``config``) to ``path``."""
+    path = os.fspath(path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    payload = {
+        "format": FORMAT, "model_config": model.config(),
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "elites": model.elites.cpu().tolist(),
+        "fingerprint": dataset_fingerprint(dataset) if dataset is not None else None,
+        "config": dict(config or {}),
+    }
+    torch.save(payload, path)
+    return path
+
+
+def load_world_model(path, dataset=None, *, strict_fingerprint: bool = False,
+                     device="cpu") -> GaussianEnsemble:
+    """Read a file written by :func:`save_world_model`.
+
+    With ``dataset``, its observation/action dims must match the model's (else ``ValueError``
+    naming both); a different dataset of the same dims logs a warning, or raises with
+    ``strict_fingerprint=True``.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"world model file {path!r} not found; train one with "
+                                "recipes/train_world_model.py or train_world_model()")
+    payload = torch.load(path, map_location="cpu", weights_only=False)
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"{path!r} is not a torchrl_maple world model file (format {FORMAT})")
+    cfg = payload["model_config"]
+    if dataset is not None:
+        _check_dataset(path, cfg, payload.get("fingerprint"), dataset, strict_fingerprint)
+    model = GaussianEnsemble(cfg["obs_dim"], cfg["act_dim"], num_members=cfg["num_members"],
+                             num_elites=cfg["num_elites"], hidden=cfg["hidden"],
+                             layers=cfg["layers"])
+    model.load_state_dict(payload["state_dict"])
+    model.config_saved = payload.get("config", {})
+    return model.to(device)
+
+
+def _check_dataset(path, cfg, fingerprint, dataset, strict) -> None:
+    if (dataset.observation_dim, dataset.action_dim) != (cfg["obs_dim"], cfg["act_dim"]):
+        raise ValueError(
+            f"world model {path!r} has obs_dim={cfg['obs_dim']}, act_dim={cfg['act_dim']} but the "
+            f"dataset {dataset.metadata.get('env_id')!r} has obs_dim={dataset.observation_dim}, "
+            f"act_dim={dataset.action_dim}; train a world model on this dataset"
+        )
+    if fingerprint is None:
+        return
+    current = dataset_fingerprint(dataset)
+    if current["sha256"] != fingerprint["sha256"]:
+        msg = (f"world model {path!r} was trained on another dataset ({fingerprint['env_id']}, "
+               f"{fingerprint['n_transitions']} transitions) than the one given "
+               f"({current['env_id']}, {current['n_transitions']})")
+        if strict:
+            raise ValueError(msg + "; pass strict_fingerprint=False to use it anyway")
+        log.warning(msg)
