@@ -12,9 +12,14 @@ from torchrl_maple.objectives.dynamics_loss import DynamicsLoss
 
 
 def _batch(e, b, do=3, da=2):
-    return TensorDict({"observation": torch.randn(e, b, do), "action": torch.randn(e, b, da),
-                       "next": {"observation": torch.randn(e, b, do), "reward": torch.randn(e, b, 1)}},
-                      [e, b])
+    return TensorDict(
+        {
+            "observation": torch.randn(e, b, do),
+            "action": torch.randn(e, b, da),
+            "next": {"observation": torch.randn(e, b, do), "reward": torch.randn(e, b, 1)},
+        },
+        [e, b],
+    )
 
 
 def test_ensemble_linear_matches_per_member_linear():
@@ -81,10 +86,11 @@ def test_loss_equals_hand_computation():
     for e in range(2):
         nll += (((mean[e] - target[e]) ** 2) * torch.exp(-logvar[e]) + logvar[e]).mean()
     torch.testing.assert_close(out["loss_nll"], nll)
-    torch.testing.assert_close(out["loss_logvar_bounds"],
-                               0.01 * (model.max_logvar.sum() - model.min_logvar.sum()))
+    torch.testing.assert_close(
+        out["loss_logvar_bounds"], 0.01 * (model.max_logvar.sum() - model.min_logvar.sum())
+    )
     decays = [2.5e-5, 5e-5, 1e-4]
-    wd = sum(c * 0.5 * (lin.weight ** 2).sum() for c, lin in zip(decays, model.trunk.linear_layers))
+    wd = sum(c * 0.5 * (lin.weight**2).sum() for c, lin in zip(decays, model.trunk.linear_layers))
     torch.testing.assert_close(out["loss_weight_decay"], wd)
 
 
@@ -106,8 +112,9 @@ def test_sample_step_penalty_and_sample_equal_hand_computation():
     model = GaussianEnsemble(3, 2, num_members=5, hidden=16, layers=2)
     obs, act = torch.randn(37, 3), torch.randn(37, 2)
     member = torch.randint(0, 5, (37,))
-    reward, delta, norm = model.sample_step(obs, act, member, chunk_size=8,
-                                            generator=torch.Generator().manual_seed(3))
+    reward, delta, norm = model.sample_step(
+        obs, act, member, chunk_size=8, generator=torch.Generator().manual_seed(3)
+    )
     mean, logvar = model(obs, act)
     rows = torch.arange(37)
     hand_norm = torch.sqrt(torch.exp(logvar).sum(-1)).max(0).values
@@ -118,8 +125,12 @@ def test_sample_step_penalty_and_sample_equal_hand_computation():
     elites = torch.tensor([1, 3])
     member = elites[torch.randint(0, 2, (37,))]
     _, _, norm_e = model.sample_step(obs, act, member, penalty_members=elites)
-    torch.testing.assert_close(norm_e.squeeze(-1), torch.sqrt(torch.exp(logvar[elites]).sum(-1)).max(0).values,
-                               rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(
+        norm_e.squeeze(-1),
+        torch.sqrt(torch.exp(logvar[elites]).sum(-1)).max(0).values,
+        rtol=1e-5,
+        atol=1e-6,
+    )
     with pytest.raises(ValueError, match="outside penalty_members"):
         model.sample_step(obs, act, torch.zeros(37, dtype=torch.long), penalty_members=elites)
 
@@ -127,7 +138,9 @@ def test_sample_step_penalty_and_sample_equal_hand_computation():
 def test_tensordict_face():
     model = GaussianEnsemble(3, 2, num_members=4, hidden=8, layers=1)
     face = ensemble_td_module(model)
-    td = face(TensorDict({"observation": torch.randn(2, 5, 3), "action": torch.randn(2, 5, 2)}, [2, 5]))
+    td = face(
+        TensorDict({"observation": torch.randn(2, 5, 3), "action": torch.randn(2, 5, 2)}, [2, 5])
+    )
     mean, _ = model(td["observation"].reshape(10, 3), td["action"].reshape(10, 2))
     assert td["pred_mean"].shape == (2, 5, 4, 4)
     torch.testing.assert_close(td["pred_mean"][1, 2], mean[:, 7])

@@ -28,12 +28,23 @@ def linear_dataset(n=3000, do=3, da=2, seed=0, env_id="linear-v0") -> OfflineDat
     nxt = obs + obs @ a_mat + act @ b_mat + NOISE_OBS * torch.randn(n, do, generator=g)
     rew = (obs @ w + NOISE_REW * torch.randn(n, generator=g)).unsqueeze(-1)
     false = torch.zeros(n, 1, dtype=torch.bool)
-    data = TensorDict({
-        "observation": obs, "action": act, "prev_action": torch.zeros(n, da),
-        "episode": torch.arange(n), "step_count": torch.zeros(n, dtype=torch.long),
-        "next": {"observation": nxt, "reward": rew, "terminated": false, "truncated": ~false,
-                 "done": ~false},
-    }, [n])
+    data = TensorDict(
+        {
+            "observation": obs,
+            "action": act,
+            "prev_action": torch.zeros(n, da),
+            "episode": torch.arange(n),
+            "step_count": torch.zeros(n, dtype=torch.long),
+            "next": {
+                "observation": nxt,
+                "reward": rew,
+                "terminated": false,
+                "truncated": ~false,
+                "done": ~false,
+            },
+        },
+        [n],
+    )
     return OfflineDataset(data=data, metadata={"env_id": env_id})
 
 
@@ -41,9 +52,18 @@ def linear_dataset(n=3000, do=3, da=2, seed=0, env_id="linear-v0") -> OfflineDat
 def trained():
     torch.manual_seed(0)
     ds = linear_dataset()
-    model, report = train_world_model(ds, num_members=5, num_elites=3, hidden=32, layers=2,
-                                      patience=3, max_epochs=60, batch_size=64, lr=3e-3,
-                                      progress=False)
+    model, report = train_world_model(
+        ds,
+        num_members=5,
+        num_elites=3,
+        hidden=32,
+        layers=2,
+        patience=3,
+        max_epochs=60,
+        batch_size=64,
+        lr=3e-3,
+        progress=False,
+    )
     return ds, model, report
 
 
@@ -64,7 +84,9 @@ def test_elites_are_the_lowest_mse_members(trained):
     mse = torch.tensor(report["holdout_mse"])
     assert sorted(report["elites"]) == sorted(torch.argsort(mse)[:3].tolist())
     assert model.elites.tolist() == report["elites"]
-    assert mse[report["elites"]].max() <= mse[[i for i in range(5) if i not in report["elites"]]].min()
+    assert (
+        mse[report["elites"]].max() <= mse[[i for i in range(5) if i not in report["elites"]]].min()
+    )
 
 
 def test_early_stopping_restores_each_members_best_weights(trained):

@@ -49,7 +49,8 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         penalty_clip: upper clip of ``U`` (paper 40; ``None``: no clip, as MOPO).
         penalty_over: ``"all"`` members (TF) or ``"elites"`` (PT; computes only the elites).
         member_choice: ``"trajectory"`` (paper, Alg. 1) or ``"step"`` (TF).
-        clip_bounds: ``(low, high)`` scalars or ``[do]`` tensors; default :func:`default_clip_bounds`.
+        clip_bounds: ``(low, high)`` scalars or ``[do]`` tensors; default
+            :func:`default_clip_bounds`.
         carry_prev_action: write ``("next", "prev_action") = action`` for recurrent policies.
         action_bounds: ``(low, high)`` of the action spec (default ``(-1, 1)``).
         chunk_size: rows per ensemble chunk.
@@ -67,11 +68,19 @@ class EnsembleModelEnv(ModelBasedEnvBase):
     """
 
     def __init__(
-        self, model: GaussianEnsemble, *, stats: DatasetStats,
-        termination: str | Callable = "halfcheetah", penalty_coef: float = 0.25,
-        penalty_clip: float | None = 40.0, penalty_over: str = "all",
-        member_choice: str = "trajectory", clip_bounds=None, carry_prev_action: bool = True,
-        action_bounds: tuple[float, float] = (-1.0, 1.0), chunk_size: int = 512,
+        self,
+        model: GaussianEnsemble,
+        *,
+        stats: DatasetStats,
+        termination: str | Callable = "halfcheetah",
+        penalty_coef: float = 0.25,
+        penalty_clip: float | None = 40.0,
+        penalty_over: str = "all",
+        member_choice: str = "trajectory",
+        clip_bounds=None,
+        carry_prev_action: bool = True,
+        action_bounds: tuple[float, float] = (-1.0, 1.0),
+        chunk_size: int = 512,
         device="cpu",
     ):
         super().__init__(model, device=device, batch_size=None)
@@ -82,14 +91,20 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         self.carry_prev_action, self.chunk_size = carry_prev_action, int(chunk_size)
         low, high = default_clip_bounds(stats) if clip_bounds is None else clip_bounds
         do, da = model.obs_dim, model.act_dim
-        self.register_buffer("obs_low", torch.as_tensor(low, dtype=torch.float32).expand(do).clone())
-        self.register_buffer("obs_high", torch.as_tensor(high, dtype=torch.float32).expand(do).clone())
+        self.register_buffer(
+            "obs_low", torch.as_tensor(low, dtype=torch.float32).expand(do).clone()
+        )
+        self.register_buffer(
+            "obs_high", torch.as_tensor(high, dtype=torch.float32).expand(do).clone()
+        )
         self.generator: torch.Generator | None = None
         obs_spec = {K.OBSERVATION: Unbounded((do,))}
         if carry_prev_action:
             obs_spec[K.PREV_ACTION] = Unbounded((da,))
         self.observation_spec = Composite(obs_spec, shape=())
-        self.state_spec = Composite({K.MODEL_INDEX: Categorical(model.num_members, shape=())}, shape=())
+        self.state_spec = Composite(
+            {K.MODEL_INDEX: Categorical(model.num_members, shape=())}, shape=()
+        )
         self.action_spec = Bounded(*action_bounds, shape=(da,))
         self.reward_spec = Unbounded((1,))
 
@@ -108,15 +123,21 @@ class EnsembleModelEnv(ModelBasedEnvBase):
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         if tensordict is None or K.OBSERVATION not in tensordict.keys():
-            raise ValueError("EnsembleModelEnv.reset needs a start tensordict holding "
-                             "'observation' [N, obs_dim] (the imagined rollouts' start states)")
+            raise ValueError(
+                "EnsembleModelEnv.reset needs a start tensordict holding "
+                "'observation' [N, obs_dim] (the imagined rollouts' start states)"
+            )
         obs = tensordict[K.OBSERVATION]
         if obs.dim() != 2 or obs.shape[-1] != self.model.obs_dim:
-            raise ValueError(f"start 'observation' must be [N, {self.model.obs_dim}], "
-                             f"got {tuple(obs.shape)}")
+            raise ValueError(
+                f"start 'observation' must be [N, {self.model.obs_dim}], got {tuple(obs.shape)}"
+            )
         n = obs.shape[0]
-        out = TensorDict({K.OBSERVATION: obs, K.MODEL_INDEX: self._draw_members(n)},
-                         batch_size=[n], device=self.device)
+        out = TensorDict(
+            {K.OBSERVATION: obs, K.MODEL_INDEX: self._draw_members(n)},
+            batch_size=[n],
+            device=self.device,
+        )
         if self.carry_prev_action:
             prev = tensordict.get(K.PREV_ACTION, None)
             out[K.PREV_ACTION] = obs.new_zeros(n, self.model.act_dim) if prev is None else prev
@@ -150,7 +171,11 @@ class EnsembleModelEnv(ModelBasedEnvBase):
             member = self._draw_members(obs.shape[0])
         elites = self.model.elites.to(self.device) if self.penalty_over == "elites" else None
         reward, delta, std_norm = self.model.sample_step(
-            obs, act, member, penalty_members=elites, chunk_size=self.chunk_size,
+            obs,
+            act,
+            member,
+            penalty_members=elites,
+            chunk_size=self.chunk_size,
             generator=self.generator,
         )
         next_obs = obs + delta
@@ -169,7 +194,8 @@ class EnsembleModelEnv(ModelBasedEnvBase):
                 K.DONE: terminated.clone(),
                 K.MODEL_INDEX: member,
             },
-            batch_size=tensordict.batch_size, device=self.device,
+            batch_size=tensordict.batch_size,
+            device=self.device,
         )
         if self.carry_prev_action:
             out[K.PREV_ACTION] = act
@@ -191,8 +217,9 @@ def _check_options(model, stats, penalty_over, member_choice, penalty_coef, pena
     if member_choice not in ("trajectory", "step"):
         raise ValueError(f"member_choice must be 'trajectory' or 'step', got {member_choice!r}")
     if penalty_coef < 0 or (penalty_clip is not None and penalty_clip < 0):
-        raise ValueError(f"penalty_coef and penalty_clip must be >= 0, got {penalty_coef}, "
-                         f"{penalty_clip}")
+        raise ValueError(
+            f"penalty_coef and penalty_clip must be >= 0, got {penalty_coef}, {penalty_clip}"
+        )
     if stats.obs_mean.numel() != model.obs_dim or stats.action_mean.numel() != model.act_dim:
         raise ValueError(
             f"dataset stats have obs/action dims {stats.obs_mean.numel()}/"
@@ -214,8 +241,9 @@ def imagine(
         raise ValueError(f"horizon must be >= 1, got {horizon}")
     with torch.no_grad():
         td = env.reset(start_td.clone(False))
-        traj = env.rollout(horizon, policy, auto_reset=False, tensordict=td,
-                           break_when_any_done=False)
+        traj = env.rollout(
+            horizon, policy, auto_reset=False, tensordict=td, break_when_any_done=False
+        )
     done = traj[K.NEXT_DONE].squeeze(-1).to(torch.int32)
     traj[K.VALID] = (done.cumsum(-1) - done) == 0
     return traj

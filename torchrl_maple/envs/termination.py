@@ -14,8 +14,10 @@ import torch
 TerminationFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
 
-def hopper_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
-    """Done unless finite, all ``|s'| < 100``, height ``s'[0] > 0.7`` and ``|angle s'[1]| < 0.2``."""
+def hopper_termination(
+    obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor
+) -> torch.Tensor:
+    """Done unless finite, all ``|s'| < 100``, height ``s'[0] > 0.7``, ``|angle s'[1]| < 0.2``."""
     height, angle = next_obs[:, 0], next_obs[:, 1]
     healthy = (
         torch.isfinite(next_obs).all(-1)
@@ -26,18 +28,25 @@ def hopper_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Ten
     return (~healthy).unsqueeze(-1)
 
 
-def walker2d_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+def walker2d_termination(
+    obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor
+) -> torch.Tensor:
     """Done unless finite, all ``|s'| < 100``, ``0.8 < height < 2.0`` and ``-1 < angle < 1``."""
     height, angle = next_obs[:, 0], next_obs[:, 1]
     healthy = (
         torch.isfinite(next_obs).all(-1)
         & (next_obs.abs() < 100).all(-1)
-        & (height > 0.8) & (height < 2.0) & (angle > -1.0) & (angle < 1.0)
+        & (height > 0.8)
+        & (height < 2.0)
+        & (angle > -1.0)
+        & (angle < 1.0)
     )
     return (~healthy).unsqueeze(-1)
 
 
-def halfcheetah_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+def halfcheetah_termination(
+    obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor
+) -> torch.Tensor:
     """Done only if some ``|s'| >= 100`` (or the state is not finite)."""
     bad = ~torch.isfinite(next_obs).all(-1) | (next_obs.abs() >= 100).any(-1)
     return bad.unsqueeze(-1)
@@ -54,14 +63,16 @@ TERMINATION_RULES: dict[str, TerminationFn] = {
     "halfcheetah": halfcheetah_termination,
     "none": never_terminate,
 }
-"""Family name -> rule. ``ant``, ``humanoid`` etc. can be added with :func:`register_termination`."""
+"""Family name -> rule; add others (``ant``, ...) with :func:`register_termination`."""
 
 
 def register_termination(family: str, fn: TerminationFn, *, overwrite: bool = False) -> None:
     """Add a rule for an env family (``"hopper"``), or for a full name."""
     key = family.lower()
     if key in TERMINATION_RULES and not overwrite:
-        raise KeyError(f"a termination rule for {family!r} exists; pass overwrite=True to replace it")
+        raise KeyError(
+            f"a termination rule for {family!r} exists; pass overwrite=True to replace it"
+        )
     TERMINATION_RULES[key] = fn
 
 

@@ -54,22 +54,33 @@ class GaussianEnsemble(nn.Module):
     """
 
     def __init__(
-        self, obs_dim: int, act_dim: int, *, num_members: int = 20, num_elites: int | None = None,
-        hidden: int = 200, layers: int = 4, max_logvar_init: float = 0.5,
-        min_logvar_init: float = -10.0, stats=None,
+        self,
+        obs_dim: int,
+        act_dim: int,
+        *,
+        num_members: int = 20,
+        num_elites: int | None = None,
+        hidden: int = 200,
+        layers: int = 4,
+        max_logvar_init: float = 0.5,
+        min_logvar_init: float = -10.0,
+        stats=None,
     ):
         super().__init__()
         if obs_dim < 1 or act_dim < 1:
             raise ValueError(f"obs_dim and act_dim must be >= 1, got {obs_dim}, {act_dim}")
         num_elites = default_num_elites(num_members) if num_elites is None else int(num_elites)
         if not 1 <= num_elites <= num_members:
-            raise ValueError(f"num_elites must be in [1, num_members={num_members}], got {num_elites}")
+            raise ValueError(
+                f"num_elites must be in [1, num_members={num_members}], got {num_elites}"
+            )
         self.obs_dim, self.act_dim, self.num_members = obs_dim, act_dim, num_members
         self.num_elites, self.hidden, self.layers = num_elites, hidden, layers
         self.out_dim = 1 + obs_dim
         in_dim = obs_dim + act_dim
-        self.trunk = EnsembleMLP(in_dim, 2 * self.out_dim, num_members=num_members,
-                                 hidden=hidden, layers=layers)
+        self.trunk = EnsembleMLP(
+            in_dim, 2 * self.out_dim, num_members=num_members, hidden=hidden, layers=layers
+        )
         self.max_logvar = nn.Parameter(torch.full((1, 1, self.out_dim), float(max_logvar_init)))
         self.min_logvar = nn.Parameter(torch.full((1, 1, self.out_dim), float(min_logvar_init)))
         self.register_buffer("input_mean", torch.zeros(in_dim))
@@ -81,8 +92,14 @@ class GaussianEnsemble(nn.Module):
     # ------------------------------------------------------------------ configuration
     def config(self) -> dict:
         """The constructor arguments (saved with the weights)."""
-        return {"obs_dim": self.obs_dim, "act_dim": self.act_dim, "num_members": self.num_members,
-                "num_elites": self.num_elites, "hidden": self.hidden, "layers": self.layers}
+        return {
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "num_members": self.num_members,
+            "num_elites": self.num_elites,
+            "hidden": self.hidden,
+            "layers": self.layers,
+        }
 
     def set_normalizer(self, stats) -> None:
         """Input standardisation from a ``DatasetStats`` or a ``(mean, std)`` pair ``[do + da]``.
@@ -104,9 +121,15 @@ class GaussianEnsemble(nn.Module):
 
     def set_elites(self, elites) -> None:
         elites = torch.as_tensor(elites, dtype=torch.long).reshape(-1)
-        if elites.numel() != self.num_elites or elites.min() < 0 or elites.max() >= self.num_members:
-            raise ValueError(f"elites must be {self.num_elites} indices in [0, {self.num_members}), "
-                             f"got {elites.tolist()}")
+        if (
+            elites.numel() != self.num_elites
+            or elites.min() < 0
+            or elites.max() >= self.num_members
+        ):
+            raise ValueError(
+                f"elites must be {self.num_elites} indices in [0, {self.num_members}), "
+                f"got {elites.tolist()}"
+            )
         self.elites.copy_(elites)
 
     # ------------------------------------------------------------------ forward
@@ -126,7 +149,7 @@ class GaussianEnsemble(nn.Module):
         return self.min_logvar + F.softplus(logvar - self.min_logvar)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``obs [B, do]`` or ``[E, B, do]``, ``act`` likewise -> ``(mean, logvar)``, ``[E, B, 1 + do]``."""
+        """``obs [B, do]`` or ``[E, B, do]``, ``act`` alike -> ``(mean, logvar) [E, B, 1 + do]``."""
         out = self.trunk(self.normalize_inputs(obs, act))
         mean, logvar = out.split(self.out_dim, dim=-1)
         return mean, self.bound_logvar(logvar)
@@ -146,8 +169,13 @@ class GaussianEnsemble(nn.Module):
 
     @torch.no_grad()
     def sample_step(
-        self, obs: torch.Tensor, act: torch.Tensor, member: torch.Tensor, *,
-        penalty_members: torch.Tensor | None = None, chunk_size: int = 512,
+        self,
+        obs: torch.Tensor,
+        act: torch.Tensor,
+        member: torch.Tensor,
+        *,
+        penalty_members: torch.Tensor | None = None,
+        chunk_size: int = 512,
         generator: torch.Generator | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One imagined step of ``N`` rows, row ``n`` following member ``member[n]``.
@@ -163,8 +191,11 @@ class GaussianEnsemble(nn.Module):
             ``reward [N, 1]``, ``delta [N, do]`` sampled from the chosen member's Gaussian, and
             ``std_norm [N, 1] = max_i ||exp(lv_i / 2)||_2`` over ``penalty_members`` (unclipped).
         """
-        members = torch.arange(self.num_members, device=obs.device) if penalty_members is None \
+        members = (
+            torch.arange(self.num_members, device=obs.device)
+            if penalty_members is None
             else penalty_members.to(obs.device)
+        )
         lut = torch.full((self.num_members,), -1, dtype=torch.long, device=obs.device)
         lut[members] = torch.arange(members.numel(), device=obs.device)
         pos = lut[member]
@@ -182,11 +213,11 @@ class GaussianEnsemble(nn.Module):
             h = _ensemble_features(x, weights[:-1], [b[:, :n] for b in bufs])
             w_out, b_out = weights[-1]
             y = torch.baddbmm(b_out, h, w_out)  # [e, n, 2 * out]
-            logvar = self.bound_logvar(y[..., self.out_dim:])
+            logvar = self.bound_logvar(y[..., self.out_dim :])
             norm[rows] = logvar.exp().sum(-1).amax(0)
             idx = torch.arange(n, device=obs.device)
             out[rows, : self.out_dim] = y[pos[rows], idx, : self.out_dim]
-            out[rows, self.out_dim:] = logvar[pos[rows], idx]
+            out[rows, self.out_dim :] = logvar[pos[rows], idx]
         mean, logvar = out.split(self.out_dim, dim=-1)
         noise = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
         sample = mean.addcmul_(logvar.mul_(0.5).exp_(), noise)
@@ -217,7 +248,9 @@ class _EnsembleFace(nn.Module):
 
 
 def ensemble_td_module(
-    model: GaussianEnsemble, *, in_keys=(K.OBSERVATION, K.ACTION),
+    model: GaussianEnsemble,
+    *,
+    in_keys=(K.OBSERVATION, K.ACTION),
     out_keys=(PRED_MEAN, PRED_LOGVAR),
 ) -> TensorDictModule:
     """A ``TensorDictModule`` reading ``observation``, ``action`` ``[*B, F]`` and writing the
@@ -226,7 +259,8 @@ def ensemble_td_module(
     Examples:
         >>> from tensordict import TensorDict
         >>> face = ensemble_td_module(GaussianEnsemble(3, 1, num_members=2, hidden=8, layers=1))
-        >>> td = face(TensorDict({"observation": torch.zeros(5, 3), "action": torch.zeros(5, 1)}, [5]))
+        >>> td = TensorDict({"observation": torch.zeros(5, 3), "action": torch.zeros(5, 1)}, [5])
+        >>> td = face(td)
         >>> td["pred_mean"].shape
         torch.Size([5, 2, 4])
     """

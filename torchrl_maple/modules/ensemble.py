@@ -32,7 +32,11 @@ class EnsembleLinear(nn.Module):
         super().__init__()
         if num_members < 1:
             raise ValueError(f"num_members must be >= 1, got {num_members}")
-        self.in_features, self.out_features, self.num_members = in_features, out_features, num_members
+        self.in_features, self.out_features, self.num_members = (
+            in_features,
+            out_features,
+            num_members,
+        )
         self.weight = nn.Parameter(torch.empty(num_members, in_features, out_features))
         self.bias = nn.Parameter(torch.empty(num_members, 1, out_features))
         self.reset_parameters()
@@ -86,12 +90,19 @@ class EnsembleMLP(nn.Module):
     """
 
     def __init__(
-        self, in_features: int, out_features: int, *, num_members: int, hidden: int = 200,
+        self,
+        in_features: int,
+        out_features: int,
+        *,
+        num_members: int,
+        hidden: int = 200,
         layers: int = 4,
     ):
         super().__init__()
         if layers < 1 or hidden < 1:
-            raise ValueError(f"EnsembleMLP needs layers >= 1 and hidden >= 1, got {layers}, {hidden}")
+            raise ValueError(
+                f"EnsembleMLP needs layers >= 1 and hidden >= 1, got {layers}, {hidden}"
+            )
         widths = [in_features] + [hidden] * layers
         self.hidden_layers = nn.ModuleList(
             EnsembleLinear(a, b, num_members) for a, b in zip(widths[:-1], widths[1:])
@@ -115,5 +126,5 @@ class EnsembleMLP(nn.Module):
 
     def flops_per_row(self) -> int:
         """Multiply-add FLOPs (2 per MAC) of one input row through all members."""
-        macs = sum(l.in_features * l.out_features for l in self.linear_layers)
+        macs = sum(lin.in_features * lin.out_features for lin in self.linear_layers)
         return 2 * macs * self.num_members

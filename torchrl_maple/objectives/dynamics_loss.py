@@ -61,30 +61,44 @@ class DynamicsLoss(LossModule):
         self.model = model
         decays = model.weight_decays() if weight_decays is None else list(weight_decays)
         if len(decays) != len(model.trunk.linear_layers):
-            raise ValueError(f"weight_decays needs {len(model.trunk.linear_layers)} values "
-                             f"(one per linear layer), got {len(decays)}")
+            raise ValueError(
+                f"weight_decays needs {len(model.trunk.linear_layers)} values "
+                f"(one per linear layer), got {len(decays)}"
+            )
         self.weight_decays = decays
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs, act = tensordict.get(self.tensor_keys.observation), tensordict.get(self.tensor_keys.action)
+        obs, act = (
+            tensordict.get(self.tensor_keys.observation),
+            tensordict.get(self.tensor_keys.action),
+        )
         target = dynamics_targets(tensordict, self.tensor_keys)
         mean, logvar = self.model(obs, act)  # [E, B, 1 + do]
         nll, mse = gaussian_nll(mean, logvar, target)
         m = self.model
         bounds = LOGVAR_BOUND_COEF * (m.max_logvar.sum() - m.min_logvar.sum())
-        decay = sum(c * 0.5 * layer.weight.pow(2).sum()
-                    for c, layer in zip(self.weight_decays, m.trunk.linear_layers))
-        return TensorDict({"loss_nll": nll.sum(), "loss_logvar_bounds": bounds,
-                           "loss_weight_decay": decay, "mse": mse.detach()}, [])
+        decay = sum(
+            c * 0.5 * layer.weight.pow(2).sum()
+            for c, layer in zip(self.weight_decays, m.trunk.linear_layers)
+        )
+        return TensorDict(
+            {
+                "loss_nll": nll.sum(),
+                "loss_logvar_bounds": bounds,
+                "loss_weight_decay": decay,
+                "mse": mse.detach(),
+            },
+            [],
+        )
 
 
 def gaussian_nll(
     mean: torch.Tensor, logvar: torch.Tensor, target: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per-member NLL (without constants) and MSE, ``[E]`` each; ``target`` ``[E, B, D]`` or ``[B, D]``."""
+    """Per-member NLL (without constants) and MSE, ``[E]`` each; ``target [E | -, B, D]``."""
     sq = (mean - target).pow(2)
     nll = (sq * torch.exp(-logvar) + logvar).mean(dim=(-2, -1))
     return nll, sq.mean(dim=(-2, -1))

@@ -39,7 +39,7 @@ def holdout_mse(model: GaussianEnsemble, data: TensorDict, chunk: int = 4096) ->
     """Per-member MSE of the predicted mean on ``data`` (all dims), ``[E]``."""
     total = torch.zeros(model.num_members, device=model.input_mean.device)
     for start in range(0, data.shape[0], chunk):
-        part = data[start:start + chunk]
+        part = data[start : start + chunk]
         mean, _ = model(part[K.OBSERVATION], part[K.ACTION])
         total += (mean - dynamics_targets(part)).pow(2).sum(dim=(-2, -1))
     return total / (data.shape[0] * model.out_dim)
@@ -78,10 +78,22 @@ class _BestWeights:
 
 
 def train_world_model(
-    dataset: OfflineDataset, *, num_members: int = 20, num_elites: int | None = None,
-    hidden: int = 200, layers: int = 4, holdout_size: int | None = None, patience: int = 5,
-    max_epochs: int | None = None, batch_size: int = 256, lr: float = 1e-3, seed: int = 0,
-    logger=None, progress: bool = True, device="cpu", max_seconds: float | None = None,
+    dataset: OfflineDataset,
+    *,
+    num_members: int = 20,
+    num_elites: int | None = None,
+    hidden: int = 200,
+    layers: int = 4,
+    holdout_size: int | None = None,
+    patience: int = 5,
+    max_epochs: int | None = None,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+    seed: int = 0,
+    logger=None,
+    progress: bool = True,
+    device="cpu",
+    max_seconds: float | None = None,
 ) -> tuple[GaussianEnsemble, dict]:
     """Train a :class:`GaussianEnsemble` on ``dataset``; returns ``(model, report)``.
 
@@ -99,14 +111,21 @@ def train_world_model(
         (3, 2)
     """
     if patience < 1 or batch_size < 1 or lr <= 0:
-        raise ValueError(f"need patience >= 1, batch_size >= 1, lr > 0; got {patience}, "
-                         f"{batch_size}, {lr}")
+        raise ValueError(
+            f"need patience >= 1, batch_size >= 1, lr > 0; got {patience}, {batch_size}, {lr}"
+        )
     t0 = time.perf_counter()
     gen = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
     train, hold = _split(_transitions(dataset), holdout_size, gen)
-    model = GaussianEnsemble(dataset.observation_dim, dataset.action_dim, num_members=num_members,
-                             num_elites=num_elites, hidden=hidden, layers=layers)
+    model = GaussianEnsemble(
+        dataset.observation_dim,
+        dataset.action_dim,
+        num_members=num_members,
+        num_elites=num_elites,
+        hidden=hidden,
+        layers=layers,
+    )
     inputs = torch.cat([train[K.OBSERVATION], train[K.ACTION]], -1)
     model.set_normalizer((inputs.mean(0), inputs.std(0, unbiased=False)))
     model.to(device)
@@ -133,7 +152,9 @@ def train_world_model(
     report = _finish(model, hold, epoch, time.perf_counter() - t0, n_train)
     report["history"] = torch.stack(history).tolist() if history else []
     if logger is not None:
-        logger.log_scalar("world_model/holdout_mse_elites", report["holdout_mse_elites"], step=epoch)
+        logger.log_scalar(
+            "world_model/holdout_mse_elites", report["holdout_mse_elites"], step=epoch
+        )
     return model, report
 
 
@@ -145,7 +166,7 @@ def _train_epoch(loss_fn, optim, train, boot, batch_size, gen) -> torch.Tensor:
     total = torch.zeros((), device=boot.device)
     steps = 0
     for start in range(0, n, batch_size):
-        idx = boot[:, start:start + batch_size]  # [E, b]
+        idx = boot[:, start : start + batch_size]  # [E, b]
         batch = train[idx.reshape(-1)].reshape(idx.shape)  # [E, b]
         losses = loss_fn(batch)
         loss = losses["loss_nll"] + losses["loss_logvar_bounds"] + losses["loss_weight_decay"]
@@ -162,8 +183,9 @@ def _log(logger, bar, epoch, train_loss, mse, improved) -> None:
         return
     loss, hold_mse = train_loss.item(), mse.mean().item()
     bar.update(1)
-    bar.set_postfix(epoch=epoch, loss=f"{loss:.3f}", holdout_mse=f"{hold_mse:.4f}",
-                    improved=int(improved.sum()))
+    bar.set_postfix(
+        epoch=epoch, loss=f"{loss:.3f}", holdout_mse=f"{hold_mse:.4f}", improved=int(improved.sum())
+    )
     if logger is not None:
         logger.log_scalar("world_model/train_loss", loss, step=epoch)
         logger.log_scalar("world_model/holdout_mse", hold_mse, step=epoch)
@@ -171,8 +193,9 @@ def _log(logger, bar, epoch, train_loss, mse, improved) -> None:
 
 
 @torch.no_grad()
-def _finish(model: GaussianEnsemble, hold: TensorDict, epochs: int, seconds: float,
-            n_train: int) -> dict:
+def _finish(
+    model: GaussianEnsemble, hold: TensorDict, epochs: int, seconds: float, n_train: int
+) -> dict:
     mse = holdout_mse(model, hold)
     elites = torch.argsort(mse)[: model.num_elites]
     model.set_elites(elites)
@@ -181,9 +204,14 @@ def _finish(model: GaussianEnsemble, hold: TensorDict, epochs: int, seconds: flo
     per_dim = (mean[elites] - target).pow(2).mean(dim=(0, 1))  # [1 + do]
     variance = target.var(0, unbiased=False)
     return {
-        "holdout_mse": mse.tolist(), "elites": elites.tolist(),
+        "holdout_mse": mse.tolist(),
+        "elites": elites.tolist(),
         "holdout_mse_elites": mse[elites].mean().item(),
-        "holdout_mse_per_dim": per_dim.tolist(), "target_variance": variance.tolist(),
+        "holdout_mse_per_dim": per_dim.tolist(),
+        "target_variance": variance.tolist(),
         "normalized_mse": (per_dim / variance.clamp_min(1e-12)).mean().item(),
-        "epochs": epochs, "seconds": seconds, "n_train": n_train, "n_holdout": hold.shape[0],
+        "epochs": epochs,
+        "seconds": seconds,
+        "n_train": n_train,
+        "n_holdout": hold.shape[0],
     }

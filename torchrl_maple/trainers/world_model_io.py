@@ -22,17 +22,24 @@ def dataset_fingerprint(dataset) -> dict:
     digest = hashlib.sha256()
     for key in (K.OBSERVATION, K.ACTION, K.NEXT_OBSERVATION, K.NEXT_REWARD):
         digest.update(data[key].float().contiguous().numpy().tobytes())
-    return {"env_id": dataset.metadata.get("env_id"), "obs_dim": dataset.observation_dim,
-            "act_dim": dataset.action_dim, "n_transitions": len(dataset),
-            "sha256": digest.hexdigest()}
+    return {
+        "env_id": dataset.metadata.get("env_id"),
+        "obs_dim": dataset.observation_dim,
+        "act_dim": dataset.action_dim,
+        "n_transitions": len(dataset),
+        "sha256": digest.hexdigest(),
+    }
 
 
-def save_world_model(path, model: GaussianEnsemble, dataset=None, config: dict | None = None) -> str:
+def save_world_model(
+    path, model: GaussianEnsemble, dataset=None, config: dict | None = None
+) -> str:
     """Write ``model`` (and the fingerprint of ``dataset``, and any ``config``) to ``path``."""
     path = os.fspath(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     payload = {
-        "format": FORMAT, "model_config": model.config(),
+        "format": FORMAT,
+        "model_config": model.config(),
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "elites": model.elites.cpu().tolist(),
         "fingerprint": dataset_fingerprint(dataset) if dataset is not None else None,
@@ -42,8 +49,9 @@ def save_world_model(path, model: GaussianEnsemble, dataset=None, config: dict |
     return path
 
 
-def load_world_model(path, dataset=None, *, strict_fingerprint: bool = False,
-                     device="cpu") -> GaussianEnsemble:
+def load_world_model(
+    path, dataset=None, *, strict_fingerprint: bool = False, device="cpu"
+) -> GaussianEnsemble:
     """Read a file written by :func:`save_world_model`.
 
     With ``dataset``, its observation/action dims must match the model's (else ``ValueError``
@@ -52,17 +60,24 @@ def load_world_model(path, dataset=None, *, strict_fingerprint: bool = False,
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
-        raise FileNotFoundError(f"world model file {path!r} not found; train one with "
-                                "recipes/train_world_model.py or train_world_model()")
+        raise FileNotFoundError(
+            f"world model file {path!r} not found; train one with "
+            "recipes/train_world_model.py or train_world_model()"
+        )
     payload = torch.load(path, map_location="cpu", weights_only=False)
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ValueError(f"{path!r} is not a torchrl_maple world model file (format {FORMAT})")
     cfg = payload["model_config"]
     if dataset is not None:
         _check_dataset(path, cfg, payload.get("fingerprint"), dataset, strict_fingerprint)
-    model = GaussianEnsemble(cfg["obs_dim"], cfg["act_dim"], num_members=cfg["num_members"],
-                             num_elites=cfg["num_elites"], hidden=cfg["hidden"],
-                             layers=cfg["layers"])
+    model = GaussianEnsemble(
+        cfg["obs_dim"],
+        cfg["act_dim"],
+        num_members=cfg["num_members"],
+        num_elites=cfg["num_elites"],
+        hidden=cfg["hidden"],
+        layers=cfg["layers"],
+    )
     model.load_state_dict(payload["state_dict"])
     model.config_saved = payload.get("config", {})
     return model.to(device)
@@ -79,9 +94,11 @@ def _check_dataset(path, cfg, fingerprint, dataset, strict) -> None:
         return
     current = dataset_fingerprint(dataset)
     if current["sha256"] != fingerprint["sha256"]:
-        msg = (f"world model {path!r} was trained on another dataset ({fingerprint['env_id']}, "
-               f"{fingerprint['n_transitions']} transitions) than the one given "
-               f"({current['env_id']}, {current['n_transitions']})")
+        msg = (
+            f"world model {path!r} was trained on another dataset ({fingerprint['env_id']}, "
+            f"{fingerprint['n_transitions']} transitions) than the one given "
+            f"({current['env_id']}, {current['n_transitions']})"
+        )
         if strict:
             raise ValueError(msg + "; pass strict_fingerprint=False to use it anyway")
         log.warning(msg)

@@ -1,0 +1,250 @@
+"""The ensemble model env: penalty, termination, clipping, member choice, rollouts."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torch.nn import functional as F
+
+from torchrl_maple.data import DatasetStats
+from torchrl_maple.envs import EnsembleModelEnv, get_termination, imagine, register_termination
+from torchrl_maple.envs.model_env import default_clip_bounds
+from torchrl_maple.modules import ContextExtractor, GaussianEnsemble
+
+DO, DA, E = 3, 2, 4
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _stats(low=-1.0, high=1.0) -> DatasetStats:
+    return DatasetStats(
+        obs_mean=torch.zeros(DO),
+        obs_std=torch.ones(DO),
+        action_mean=torch.zeros(DA),
+        action_std=torch.ones(DA),
+        obs_min=torch.full((DO,), low),
+        obs_max=torch.full((DO,), high),
+        reward_min=-1.0,
+        reward_max=1.0,
+        n_transitions=10,
+        n_trajectories=1,
+        return_mean=0.0,
+        return_min=0.0,
+        return_max=0.0,
+    )
+
+
+def constant_model(delta=(1.0, 0.0, 0.0), logvars=(-60.0,) * E) -> GaussianEnsemble:
+    """Member ``e`` predicts reward ``e``, ``s' - s = delta`` and log-variance ``logvars[e]``
+    (before the soft bounds) whatever the input; ``min_logvar = -30`` allows a near-zero noise."""
+    model = GaussianEnsemble(DO, DA, num_members=E, num_elites=2, hidden=8, layers=1)
+    out = model.trunk.output_layer
+    with torch.no_grad():
+        out.weight.zero_()
+        out.bias[:, 0, 0] = torch.arange(E, dtype=torch.float32)
+        out.bias[:, 0, 1 : DO + 1] = torch.tensor(delta)
+        out.bias[:, 0, DO + 1 :] = torch.tensor(logvars).unsqueeze(-1)
+        model.min_logvar.fill_(-30.0)
+    model.set_elites([1, 3])
+    return model
+
+
+def _start(n=6):
+    return TensorDict({"observation": torch.zeros(n, DO), "prev_action": torch.zeros(n, DA)}, [n])
+
+
+def _hand_penalty(model, members):
+    raw = model.trunk.output_layer.bias[:, 0, DO + 1 :].detach()  # [E, 1 + do]
+    lv = -30.0 + F.softplus(0.5 - F.softplus(0.5 - raw) + 30.0)  # the soft bounds, by hand
+    return torch.sqrt(torch.exp(lv).sum(-1))[members].max()
+
+
+def test_termination_rules_match_hand_made_states():
+    hopper, walker, cheetah = (
+        get_termination(n) for n in ("hopper", "Walker2d-v5", "halfcheetah-medium-v2")
+    )
+    ok_hopper = torch.tensor([1.2, 0.1] + [0.0] * 9)
+    states = torch.stack(
+        [
+            ok_hopper,
+            ok_hopper * torch.tensor([0.5] + [1.0] * 10),  # too low
+            ok_hopper + torch.tensor([0.0, 0.15] + [0.0] * 9),  # tilted
+            ok_hopper + torch.tensor([0.0] * 10 + [150.0]),  # |s| >= 100
+            ok_hopper * float("nan"),
+        ]
+    )
+    assert hopper(None, None, states).squeeze(-1).tolist() == [False, True, True, True, True]
+    walk = torch.tensor([[1.2, 0.5], [0.7, 0.0], [2.1, 0.0], [1.0, -1.2], [1.0, 0.99]])
+    walk = torch.cat([walk, torch.zeros(5, 15)], -1)
+    assert walker(None, None, walk).squeeze(-1).tolist() == [False, True, True, True, False]
+    run = torch.zeros(3, 17)
+    run[1, 5], run[2, 0] = 99.9, -100.0
+    assert cheetah(None, None, run).squeeze(-1).tolist() == [False, False, True]
+    with pytest.raises(KeyError, match="register_termination"):
+        get_termination("pong")
+    register_termination("mytask", lambda o, a, s: s[:, :1] > 0, overwrite=True)
+    assert get_termination("MyTask-v0")(None, None, torch.ones(1, 3)).item()
+
+
+def test_penalty_and_rewards_equal_hand_computation():
+    model = constant_model(logvars=(-1.0, 2.0, -3.0, 0.2))
+    for over, members in (("all", list(range(E))), ("elites", [1, 3])):
+        for coef, clip in ((0.25, 40.0), (2.0, 0.5), (1.0, None)):
+            env = EnsembleModelEnv(
+                model,
+                stats=_stats(),
+                termination="none",
+                penalty_coef=coef,
+                penalty_clip=clip,
+                penalty_over=over,
+            )
+            env.set_seed_generator(7)
+            td = env.reset(_start())
+            td["action"] = torch.zeros(6, DA)
+            nxt = env.step(td)["next"]
+            u = _hand_penalty(model, members)
+            u = u if clip is None else u.clamp(0, clip)
+            torch.testing.assert_close(nxt["penalty"], u.expand(6, 1))
+            # the sample: the chosen member's mean + its std * the env RNG's noise
+            g = torch.Generator().manual_seed(7)
+            torch.randint(2, (6,), generator=g)  # the member draw at reset
+            noise = torch.randn(6, 1 + DO, generator=g)
+            raw = model.trunk.output_layer.bias[:, 0, DO + 1 :].detach()
+            lv = (-30.0 + F.softplus(0.5 - F.softplus(0.5 - raw) + 30.0))[td["model_index"]]
+            reward = td["model_index"].float() + torch.exp(0.5 * lv[:, 0]) * noise[:, 0]
+            torch.testing.assert_close(nxt["raw_reward"].squeeze(-1), reward)
+            torch.testing.assert_close(nxt["reward"], nxt["raw_reward"] - coef * nxt["penalty"])
+            torch.testing.assert_close(nxt["prev_action"], td["action"])
+
+
+def test_rollout_keeps_model_index_fixed_and_drawn_from_elites():
+    env = EnsembleModelEnv(constant_model(), stats=_stats(), termination="none")
+    env.set_seed_generator(0)
+    traj = imagine(env, _start(200), None, horizon=5)
+    idx = traj["model_index"]
+    assert (idx == idx[:, :1]).all()
+    assert set(idx.unique().tolist()) == {1, 3}
+    torch.testing.assert_close(
+        traj["next", "raw_reward"].squeeze(-1), idx.float(), atol=1e-4, rtol=0
+    )
+    step_env = EnsembleModelEnv(
+        constant_model(), stats=_stats(), termination="none", member_choice="step"
+    )
+    traj = imagine(step_env, _start(200), None, horizon=5)
+    used = traj["next", "model_index"]
+    assert (used != used[:, :1]).any() and set(used.unique().tolist()) == {1, 3}
+    torch.testing.assert_close(
+        traj["next", "raw_reward"].squeeze(-1), used.float(), atol=1e-4, rtol=0
+    )
+
+
+def test_rollout_stops_at_termination_with_valid_mask():
+    # s0 = k / 2 on dim 0, +1 per step; terminate once s'[0] >= 3: the first done is step t_k
+    env = EnsembleModelEnv(
+        constant_model(), stats=_stats(), termination=lambda o, a, s: s[:, :1] >= 3
+    )
+    start = _start(4)
+    start["observation"][:, 0] = torch.tensor([0.0, 0.5, 1.0, 2.5])
+    traj = imagine(env, start, None, horizon=5)
+    first_done = [2, 2, 1, 0]  # s' = s0 + t + 1 >= 3
+    for row, t_done in enumerate(first_done):
+        assert traj["next", "terminated"][row, t_done].item()
+        assert not traj["next", "terminated"][row, :t_done].any()
+        assert traj["valid"][row].tolist() == [t <= t_done for t in range(5)]
+    # finished rows keep stepping (no reset): the state keeps moving
+    assert (traj["next", "observation"][:, -1, 0] > traj["observation"][:, -1, 0]).all()
+
+
+def test_rollout_respects_clip_bounds():
+    stats = _stats()
+    low, high = default_clip_bounds(stats)
+    assert low.tolist() == [-100.0] * DO and high.tolist() == [100.0] * DO
+    wide = _stats(-300.0, 200.0)  # data range 500 -> bounds widened by 5%
+    assert default_clip_bounds(wide)[0].tolist() == [-325.0] * DO
+    assert default_clip_bounds(wide)[1].tolist() == [225.0] * DO
+    env = EnsembleModelEnv(
+        constant_model(delta=(1.0, -1.0, 0.0)),
+        stats=stats,
+        termination="none",
+        clip_bounds=(-1.5, 2.5),
+    )
+    traj = imagine(env, _start(3), None, horizon=4)
+    nxt = traj["next", "observation"]
+    assert nxt.max() <= 2.5 and nxt.min() >= -1.5
+    # dim 1 goes -1 -> -2 (clipped to -1.5): the second step leaves the bounds and terminates
+    assert traj["next", "terminated"][:, :, 0].tolist() == [[False, True, True, True]] * 3
+    assert traj["valid"].tolist() == [[True, True, False, False]] * 3
+    torch.testing.assert_close(nxt[0, 1], torch.tensor([2.0, -1.5, 0.0]), atol=1e-3, rtol=0)
+
+
+def _gru_policy(hidden=8):
+    ctx = ContextExtractor(DO, DA, hidden_size=hidden, context_dim=2)
+    cat = TensorDictModule(
+        lambda o, z: torch.cat([o, z], -1), in_keys=["observation", "context"], out_keys=["_x"]
+    )
+    head = TensorDictModule(
+        nn.Sequential(nn.Linear(DO + 2, DA), nn.Tanh()), in_keys=["_x"], out_keys=["action"]
+    )
+    return TensorDictSequential(ctx, cat, head)
+
+
+def test_recurrent_policy_state_and_extra_keys_are_carried():
+    torch.manual_seed(0)
+    env = EnsembleModelEnv(constant_model(), stats=_stats(), termination="none")
+    start = _start(5)
+    start["policy_hidden"] = torch.randn(5, 1, 8)
+    start["value_hidden"] = torch.randn(5, 1, 3)
+    start["is_init"] = torch.zeros(5, 1, dtype=torch.bool)
+    start["prev_action"] = torch.rand(5, DA)
+    traj = imagine(env, start, _gru_policy(), horizon=4)
+    torch.testing.assert_close(traj["policy_hidden"][:, 0], start["policy_hidden"])
+    torch.testing.assert_close(traj["policy_hidden"][:, 1:], traj["next", "policy_hidden"][:, :-1])
+    assert not torch.allclose(traj["policy_hidden"][:, 1], traj["policy_hidden"][:, 0])
+    torch.testing.assert_close(
+        traj["value_hidden"], start["value_hidden"].unsqueeze(1).expand(5, 4, 1, 3)
+    )
+    torch.testing.assert_close(traj["prev_action"][:, 0], start["prev_action"])
+    torch.testing.assert_close(traj["prev_action"][:, 1:], traj["action"][:, :-1])
+    assert not traj["is_init"].any()
+    assert "penalty" not in traj.keys() and traj["next", "penalty"].shape == (5, 4, 1)
+
+
+def test_large_batch_of_start_states():
+    env = EnsembleModelEnv(constant_model(), stats=_stats(), termination="none", chunk_size=4096)
+    traj = imagine(env, _start(20000), None, horizon=2)
+    assert traj.shape == (20000, 2) and traj["valid"].all()
+
+
+def test_bad_inputs_fail_clearly():
+    model = constant_model()
+    env = EnsembleModelEnv(model, stats=_stats(), termination="none")
+    with pytest.raises(ValueError, match="'observation'"):
+        env.reset(TensorDict({"x": torch.zeros(2, 1)}, [2]))
+    with pytest.raises(ValueError, match=r"\[N, 3\]"):
+        env.reset(TensorDict({"observation": torch.zeros(2, 4)}, [2]))
+    with pytest.raises(ValueError, match="penalty_over"):
+        EnsembleModelEnv(model, stats=_stats(), penalty_over="max")
+    with pytest.raises(ValueError, match="member_choice"):
+        EnsembleModelEnv(model, stats=_stats(), member_choice="episode")
+    bad = _stats()
+    bad.obs_mean = torch.zeros(5)
+    with pytest.raises(ValueError, match="dims"):
+        EnsembleModelEnv(model, stats=bad)
+
+
+def test_soft_bound_hand_formula_is_the_one_used():
+    model = constant_model()
+    lv = torch.tensor([-1.0])
+    hand = -30.0 + F.softplus((0.5 - F.softplus(0.5 - lv)) + 30.0)
+    torch.testing.assert_close(
+        model.bound_logvar(lv.view(1, 1, 1).expand(1, 1, DO + 1))[0, 0, 0], hand[0]
+    )
