@@ -46,7 +46,7 @@ class PPOConfig:
     num_envs: int = 512
     iterations: int = 60
     epochs: int = 4
-    minibatches: int = 4
+    minibatches: int = 2
     lr: float = 3e-3
     clip_epsilon: float = 0.2
     entropy_coeff: float = 0.01
