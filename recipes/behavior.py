@@ -1,0 +1,79 @@
+"""Train a behaviour policy with SAC online, the way D4RL made its MuJoCo datasets.
+
+Evaluates (stochastic actions) and saves an actor snapshot every ``sac.eval_every`` steps,
+checkpoints atomically every ``sac.checkpoint_every`` steps and resumes from ``run_dir``;
+``publish=true`` copies the random / replay / medium / expert snapshots into the package and
+updates its manifest. Writes ``summary.json`` and CSV logs into hydra's output directory.
+
+    python recipes/behavior.py env=Hopper-v5 run_dir=/work/behavior_runs/Hopper-v5 publish=true
+    python recipes/behavior.py env=Pendulum-v1 sac.total_steps=4000 sac.init_random_steps=500 \
+        sac.hidden=[64,64] sac.lr=1e-3 sac.eval_every=500 medium_target=-600
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from torchrl.record.loggers import get_logger
+
+from torchrl_maple.behavior import SACConfig, SACTrainer
+from torchrl_maple.behavior.manifest import MEDIUM_TARGETS, publish_run
+
+
+def _medium_target(cfg: DictConfig) -> float | None:
+    if cfg.medium_target is not None:
+        return float(cfg.medium_target)
+    return MEDIUM_TARGETS.get(cfg.env)
+
+
+@hydra.main(version_base=None, config_path="config", config_name="behavior")
+def main(cfg: DictConfig) -> dict:
+    torch.set_num_threads(int(cfg.threads))
+    out = Path(HydraConfig.get().runtime.output_dir)
+    run_dir = Path(cfg.run_dir) if cfg.run_dir is not None else out / "run"
+    target = _medium_target(cfg)
+    if cfg.publish and target is None:
+        raise ValueError(f"publish=true needs a medium target for {cfg.env}: set medium_target=")
+    sac = SACConfig(
+        **OmegaConf.to_container(cfg.sac, resolve=True),
+        seed=int(cfg.seed),
+        target_return=target,
+        steps_after_target=cfg.steps_after_target,
+    )
+    logger = get_logger(cfg.logger, logger_name=str(out), experiment_name=f"behavior_{cfg.env}")
+
+    def log_fn(metrics: dict, step: int) -> None:
+        for key, value in metrics.items():
+            logger.log_scalar(key, value, step=step)
+
+    result = SACTrainer(cfg.env, sac, run_dir, log_fn=log_fn).train(resume=bool(cfg.resume))
+    best = result["best"]
+    summary = {
+        "env": cfg.env,
+        "seed": int(cfg.seed),
+        "steps": result["step"],
+        "resumed_from": result["resumed_from"],
+        "train_time_s": round(result["train_time_s"], 1),
+        "steps_per_s": round(result["step"] / max(result["train_time_s"], 1e-9), 1),
+        "best_return_mean": best["return_mean"],
+        "best_return_std": best["return_std"],
+        "best_step": best["step"],
+        "medium_target": target,
+        "medium_target_reached": target is not None
+        and any(e["return_mean"] >= target for e in result["evals"]),
+        "run_dir": str(run_dir),
+        "evals": result["evals"],
+    }
+    if cfg.publish:
+        summary["published"] = publish_run(run_dir, target=target, n_replay=int(cfg.n_replay))
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+if __name__ == "__main__":
+    main()

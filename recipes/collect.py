@@ -1,0 +1,91 @@
+"""Collect D4RL-format datasets from the shipped SAC behaviour snapshots (stochastic actions).
+
+One dataset (``env``, ``quality``, ``size``, ``out``) or, with ``suite=mujoco``, all fifteen
+(Hopper-v5, HalfCheetah-v5, Walker2d-v5 x random, medium, expert, medium-expert, medium-replay)
+into ``out_dir``. Writes ``summary.json`` (behaviour return, normalized score, steps/s per
+dataset) into hydra's output directory.
+
+    python recipes/collect.py env=Hopper-v5 quality=medium size=200000 out=hopper-medium-v5.hdf5
+    python recipes/collect.py suite=mujoco size=200000 out_dir=/work/datasets
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+from tqdm import tqdm
+
+from torchrl_maple.behavior.datasets import QUALITIES, collect_quality
+from torchrl_maple.behavior.manifest import SNAPSHOT_DIR
+from torchrl_maple.data import env_family, normalized_score
+
+
+def dataset_name(env_id: str, quality: str) -> str:
+    """D4RL's naming with this project's version: ``hopper-medium-replay-v5.hdf5``."""
+    return f"{env_family(env_id)}-{quality}-v5.hdf5"
+
+
+def _collect(env_id: str, quality: str, cfg: DictConfig, path: Path, progress: bool) -> dict:
+    root = Path(cfg.snapshot_root) if cfg.snapshot_root is not None else SNAPSHOT_DIR
+    ds = collect_quality(
+        env_id, quality, int(cfg.size), seed=int(cfg.seed), path=path, root=root, progress=progress
+    )
+    meta = ds.metadata
+    ret = meta["behavior_return_mean"]
+    score = None
+    if ret is not None and env_family(env_id) in ("hopper", "halfcheetah", "walker2d"):
+        score = float(normalized_score(ret, env_id)) * 100
+    return {
+        "env": env_id,
+        "quality": quality,
+        "path": str(path),
+        "size": meta["size"],
+        "return_mean": ret,
+        "return_std": meta["behavior_return_std"],
+        "episodes": meta["behavior_episodes"],
+        "normalized_score": score,
+        "steps_per_s": meta["steps_per_s"],
+        "snapshots": list(meta["snapshots"]),
+        "medium_target_reached": meta["medium_target_reached"],
+    }
+
+
+@hydra.main(version_base=None, config_path="config", config_name="collect")
+def main(cfg: DictConfig) -> dict:
+    out = Path(HydraConfig.get().runtime.output_dir)
+    if cfg.suite not in (None, "mujoco"):
+        raise ValueError(f"suite={cfg.suite!r} is unknown; use suite=mujoco or leave it null")
+    if cfg.suite is None and cfg.quality not in QUALITIES:
+        raise ValueError(f"quality={cfg.quality!r} is unknown; choose one of {QUALITIES}")
+    t0 = time.perf_counter()
+    if cfg.suite == "mujoco":
+        folder = Path(cfg.out_dir) if cfg.out_dir is not None else out / "datasets"
+        jobs = [(e, q) for e in cfg.suite_envs for q in QUALITIES]
+        results = []
+        bar = tqdm(jobs, desc="suite mujoco", unit="dataset")
+        for env_id, quality in bar:
+            bar.set_postfix_str(f"{env_id} {quality}")
+            path = folder / dataset_name(env_id, quality)
+            results.append(_collect(env_id, quality, cfg, path, progress=False))
+    else:
+        path = Path(cfg.out) if cfg.out is not None else out / dataset_name(cfg.env, cfg.quality)
+        results = [_collect(cfg.env, cfg.quality, cfg, path, progress=True)]
+    elapsed = time.perf_counter() - t0
+    total = sum(r["size"] for r in results)
+    summary = {
+        "datasets": results,
+        "seed": int(cfg.seed),
+        "time_s": round(elapsed, 1),
+        "steps_per_s": round(total / elapsed, 1),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,12 @@
+# Collect D4RL-format datasets from the shipped behaviour snapshots:
+#   python recipes/collect.py env=HalfCheetah-v5 quality=medium size=200000 out=FILE
+#   python recipes/collect.py suite=mujoco out_dir=DIR     (3 envs x 5 qualities)
+env: HalfCheetah-v5
+quality: medium              # random | medium | expert | medium-expert | medium-replay
+size: 200000                 # transitions per dataset
+seed: 0
+out: null                    # output file; null: <hydra run dir>/<family>-<quality>-v5.hdf5
+suite: null                  # mujoco: every quality of Hopper-v5, HalfCheetah-v5, Walker2d-v5
+suite_envs: [Hopper-v5, HalfCheetah-v5, Walker2d-v5]
+out_dir: null                # folder for suite=mujoco; null: <hydra run dir>/datasets
+snapshot_root: null          # folder with manifest.json; null: the snapshots shipped in the package

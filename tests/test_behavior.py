@@ -1,0 +1,202 @@
+"""Behaviour policies (SAC online) and the datasets collected from their snapshots."""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import InteractionType, set_interaction_type
+
+from torchrl_maple import keys as K
+from torchrl_maple.behavior import SACConfig, SACTrainer, SnapshotPolicy, make_actor, save_snapshot
+from torchrl_maple.behavior.agent import make_actor_net
+from torchrl_maple.behavior.datasets import QUALITIES, collect_quality, concat_datasets
+from torchrl_maple.behavior.manifest import (
+    MAX_SNAPSHOT_BYTES,
+    SNAPSHOT_DIR,
+    check_manifest,
+    load_manifest,
+    publish_run,
+    select_snapshots,
+    snapshot_file,
+)
+from torchrl_maple.data import collect_dataset, env_dims, read_d4rl
+
+PENDULUM = SACConfig(
+    total_steps=4000,
+    init_random_steps=500,
+    batch_size=128,
+    hidden=(64, 64),
+    lr=1e-3,
+    eval_every=500,
+    checkpoint_every=500,
+    eval_episodes=3,
+    seed=0,
+)
+
+
+@pytest.fixture(scope="module")
+def pendulum_run(tmp_path_factory):
+    """A tiny SAC run on Pendulum-v1, interrupted at 2000 steps and resumed to 4000."""
+    torch.set_num_threads(1)
+    run_dir = tmp_path_factory.mktemp("pendulum_run")
+    first = SACTrainer("Pendulum-v1", PENDULUM, run_dir, progress=False).train(stop_at=2000)
+    resumed = SACTrainer("Pendulum-v1", PENDULUM, run_dir, progress=False)
+    saved = torch.load(run_dir / "checkpoint.pt", weights_only=False)
+    assert resumed.load_checkpoint()
+    loaded = resumed.agent["loss"].state_dict()
+    assert all(torch.equal(loaded[k], v) for k, v in saved["loss"].items())
+    second = SACTrainer("Pendulum-v1", PENDULUM, run_dir, progress=False)
+    result = second.train()
+    return {"run_dir": run_dir, "first": first, "result": result, "trainer": second}
+
+
+def test_pendulum_sac_learns_and_resumes(pendulum_run):
+    first, result = pendulum_run["first"], pendulum_run["result"]
+    assert first["step"] == 2000 and first["resumed_from"] is None
+    assert result["resumed_from"] == 2000 and result["step"] == 4000
+    assert len(pendulum_run["trainer"].buffer) == 4000
+    steps = [e["step"] for e in result["evals"]]
+    assert steps == list(range(0, 4001, 500))  # no evaluation lost or repeated across the resume
+    assert result["evals"][0]["return_mean"] < -900  # the random initialisation is bad
+    assert result["evals"][-1]["return_mean"] > -600  # and SAC learned within 4000 steps
+
+
+def test_sac_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="total_steps"):
+        SACConfig(total_steps=0)
+    with pytest.raises(ValueError, match="init_random_steps"):
+        SACConfig(init_random_steps=-1)
+
+
+def test_select_snapshots_by_hand():
+    rets = [(0, -10.0), (10, 40.0), (20, 80.0), (30, 110.0), (40, 150.0), (50, 130.0)]
+    evals = [{"step": s, "return_mean": r} for s, r in rets]
+    sel = select_snapshots(evals, target=100.0, n_replay=3)
+    snaps = {k: v["step"] for k, v in sel["snapshots"].items()}
+    assert snaps == {
+        "random": 0,
+        "medium": 30,
+        "expert": 40,
+        "replay_1": 0,
+        "replay_2": 10,
+        "replay_3": 20,
+    }
+    assert sel["medium_target_reached"]
+    missed = select_snapshots(evals, target=1000.0)
+    assert not missed["medium_target_reached"] and missed["snapshots"]["medium"]["step"] == 40
+    with pytest.raises(ValueError, match="step-0"):
+        select_snapshots(evals[1:], target=100.0)
+
+
+def test_snapshot_policy_is_torchrl_tanh_normal(tmp_path):
+    torch.manual_seed(0)
+    net = make_actor_net(3, 2, (16, 16))
+    low, high = torch.tensor([-2.0, -1.0]), torch.tensor([2.0, 3.0])
+    save_snapshot(
+        tmp_path / "a.pt",
+        net,
+        obs_dim=3,
+        act_dim=2,
+        hidden=(16, 16),
+        action_low=low,
+        action_high=high,
+    )
+    obs = np.array([0.3, -0.2, 0.5], np.float32)
+    actor = make_actor(net, low, high)
+    td = TensorDict({K.OBSERVATION: torch.as_tensor(obs).expand(20000, 3)}, [20000])
+    with torch.no_grad(), set_interaction_type(InteractionType.RANDOM):
+        torchrl_actions = actor(td)[K.ACTION]
+    policy = SnapshotPolicy(tmp_path / "a.pt", seed=1)
+    ours = np.stack([policy(obs) for _ in range(4000)])
+    assert ((ours >= low.numpy()) & (ours <= high.numpy())).all()
+    np.testing.assert_allclose(ours.mean(0), torchrl_actions.mean(0).numpy(), atol=0.05)
+    np.testing.assert_allclose(ours.std(0), torchrl_actions.std(0).numpy(), rtol=0.1)
+    again = SnapshotPolicy(tmp_path / "a.pt", seed=1)
+    np.testing.assert_array_equal(again(obs), ours[0])  # seeded
+    with pytest.raises(ValueError, match="expects 3"):
+        policy(np.zeros(4, np.float32))
+    with pytest.raises(FileNotFoundError, match="behavior.py"):
+        SnapshotPolicy(tmp_path / "missing.pt")
+
+
+def test_concat_datasets_keeps_episodes_contiguous():
+    a = collect_dataset("Pendulum-v1", 450, seed=0, progress=False).data
+    b = collect_dataset("Pendulum-v1", 250, seed=1, progress=False).data
+    cat = concat_datasets([a, b])
+    assert cat.shape == (700,)
+    # Pendulum episodes are 200 steps: 3 in a (the last one cut at 50), 2 in b (the last cut)
+    assert torch.equal(torch.unique(cat[K.EPISODE]), torch.arange(5))
+    assert torch.equal(cat[K.EPISODE][450:], b[K.EPISODE] + 3)
+    with pytest.raises(ValueError, match="at least one"):
+        concat_datasets([])
+    a[K.NEXT_DONE][-1] = False
+    with pytest.raises(ValueError, match="finished trajectory"):
+        concat_datasets([a, b])
+
+
+def test_qualities_from_a_published_run(pendulum_run, tmp_path):
+    root = tmp_path / "snapshots"
+    entry = publish_run(pendulum_run["run_dir"], target=-600.0, n_replay=3, root=root)
+    assert entry["medium_target_reached"] and entry["training_steps"] == 4000
+    assert check_manifest(root) == []
+    for quality in QUALITIES:
+        ds = collect_quality(
+            "Pendulum-v1",
+            quality,
+            1000,
+            seed=3,
+            root=root,
+            path=tmp_path / f"{quality}.hdf5",
+            progress=False,
+        )
+        back = read_d4rl(tmp_path / f"{quality}.hdf5")
+        assert len(back) == 1000 and back.metadata["quality"] == quality
+        assert back.metadata["seed"] == 3 and "torchrl" in back.metadata["versions"]
+        assert ds.metadata["steps_per_s"] > 0
+    medium = collect_quality("Pendulum-v1", "medium", 2000, seed=3, root=root, progress=False)
+    snap = entry["snapshots"]["medium"]
+    _assert_within_noise(medium.metadata, snap)
+    with pytest.raises(ValueError, match="unknown quality"):
+        collect_quality("Pendulum-v1", "good", 10, root=root)
+    (root / snap["file"]).write_bytes(b"tampered")
+    assert any("medium" in p for p in check_manifest(root))
+
+
+def _assert_within_noise(meta: dict, snap: dict) -> None:
+    n_a, n_b = meta["behavior_episodes"], snap["eval_episodes"]
+    se = math.sqrt(meta["behavior_return_std"] ** 2 / n_a + snap["return_std"] ** 2 / n_b)
+    assert abs(meta["behavior_return_mean"] - snap["return_mean"]) <= 4 * se + 1e-6, (meta, snap)
+
+
+def test_shipped_manifest_matches_files():
+    manifest = load_manifest()
+    assert manifest, f"no snapshots shipped in {SNAPSHOT_DIR}"
+    assert check_manifest() == []
+    for env_id, entry in manifest.items():
+        assert {"random", "medium", "expert", "replay_1"} <= set(entry["snapshots"])
+        assert entry["seed"] == 0 and entry["training_steps"] > 0
+        for name, snap in entry["snapshots"].items():
+            assert snap["bytes"] < MAX_SNAPSHOT_BYTES
+            policy = SnapshotPolicy(snapshot_file(env_id, name))
+            assert (policy.obs_dim, policy.act_dim) == env_dims(env_id)
+            assert policy.info["step"] == snap["step"]
+
+
+def test_shipped_medium_dataset_return_matches_manifest(tmp_path):
+    manifest = load_manifest()
+    env_id = next(e for e in ("Hopper-v5", "HalfCheetah-v5", "Walker2d-v5") if e in manifest)
+    snap = manifest[env_id]["snapshots"]["medium"]
+    ds = collect_quality(env_id, "medium", 4000, seed=0, progress=False)
+    assert ds.metadata["behavior_episodes"] >= 3
+    _assert_within_noise(ds.metadata, snap)
+
+
+def test_missing_env_in_manifest_is_a_clear_error(tmp_path):
+    shutil.copytree(SNAPSHOT_DIR, tmp_path / "s", dirs_exist_ok=True)
+    with pytest.raises(KeyError, match="recipes/behavior.py"):
+        snapshot_file("Ant-v5", "medium", root=tmp_path / "s")
