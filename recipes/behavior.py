@@ -6,6 +6,8 @@ checkpoints atomically every ``sac.checkpoint_every`` steps and resumes from ``r
 updates its manifest. Writes ``summary.json`` and CSV logs into hydra's output directory.
 
     python recipes/behavior.py env=Hopper-v5 run_dir=/work/behavior_runs/Hopper-v5 publish=true
+    python recipes/behavior.py env=Hopper-v5 run_dir=/work/behavior_runs/Hopper-v5 train=false \
+        publish=true      # publish the snapshots of a run (even one still training)
     python recipes/behavior.py env=Pendulum-v1 sac.total_steps=4000 sac.init_random_steps=500 \
         sac.hidden=[64,64] sac.lr=1e-3 sac.eval_every=500 medium_target=-600
 """
@@ -22,13 +24,28 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.record.loggers import get_logger
 
 from torchrl_maple.behavior import SACConfig, SACTrainer
-from torchrl_maple.behavior.manifest import MEDIUM_TARGETS, publish_run
+from torchrl_maple.behavior.manifest import MEDIUM_TARGETS, SNAPSHOT_DIR, publish_run
 
 
 def _medium_target(cfg: DictConfig) -> float | None:
     if cfg.medium_target is not None:
         return float(cfg.medium_target)
     return MEDIUM_TARGETS.get(cfg.env)
+
+
+def _result_from_run_dir(run_dir: Path) -> dict:
+    """The training result of an earlier (or still running) run, from its ``evals.json``."""
+    path = run_dir / "evals.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"train=false needs {path}: set run_dir= to a training run")
+    evals = json.loads(path.read_text())["evals"]
+    return {
+        "step": evals[-1]["step"],
+        "evals": evals,
+        "resumed_from": None,
+        "best": max(evals, key=lambda e: e["return_mean"]),
+        "train_time_s": evals[-1]["train_time_s"],
+    }
 
 
 @hydra.main(version_base=None, config_path="config", config_name="behavior")
@@ -51,7 +68,10 @@ def main(cfg: DictConfig) -> dict:
         for key, value in metrics.items():
             logger.log_scalar(key, value, step=step)
 
-    result = SACTrainer(cfg.env, sac, run_dir, log_fn=log_fn).train(resume=bool(cfg.resume))
+    if cfg.train:
+        result = SACTrainer(cfg.env, sac, run_dir, log_fn=log_fn).train(resume=bool(cfg.resume))
+    else:
+        result = _result_from_run_dir(run_dir)
     best = result["best"]
     summary = {
         "env": cfg.env,
@@ -70,7 +90,10 @@ def main(cfg: DictConfig) -> dict:
         "evals": result["evals"],
     }
     if cfg.publish:
-        summary["published"] = publish_run(run_dir, target=target, n_replay=int(cfg.n_replay))
+        root = Path(cfg.publish_root) if cfg.publish_root is not None else SNAPSHOT_DIR
+        summary["published"] = publish_run(
+            run_dir, target=target, n_replay=int(cfg.n_replay), root=root
+        )
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 
@@ -200,3 +201,57 @@ def test_missing_env_in_manifest_is_a_clear_error(tmp_path):
     shutil.copytree(SNAPSHOT_DIR, tmp_path / "s", dirs_exist_ok=True)
     with pytest.raises(KeyError, match="recipes/behavior.py"):
         snapshot_file("Ant-v5", "medium", root=tmp_path / "s")
+
+
+def _run_recipe(name: str, overrides: list[str], monkeypatch) -> None:
+    """Run ``recipes/<name>.py`` in this process (hydra reads ``sys.argv``)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "recipes" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"recipe_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.main.__wrapped__.__module__ = "__main__"  # hydra then finds config/ by the file
+    monkeypatch.setattr(sys, "argv", [str(path), *overrides])
+    module.main()
+
+
+def test_recipes_smoke(tmp_path, monkeypatch, capsys):
+    """recipes/behavior.py trains and publishes; recipes/collect.py suite mode uses the result."""
+    root, out = tmp_path / "snapshots", tmp_path / "out"
+    sac = "sac.total_steps=300 sac.init_random_steps=100 sac.eval_every=100 sac.hidden=[16,16]"
+    sac += " sac.checkpoint_every=100 sac.batch_size=32 sac.eval_episodes=1 medium_target=-1e9"
+    _run_recipe(
+        "behavior",
+        [
+            "env=Pendulum-v1",
+            *sac.split(),
+            "publish=true",
+            f"publish_root={root}",
+            f"hydra.run.dir={out / 'train'}",
+        ],
+        monkeypatch,
+    )
+    summary = json.loads((out / "train" / "summary.json").read_text())
+    assert summary["steps"] == 300 and summary["medium_target_reached"]
+    assert (out / "train" / "run" / "checkpoint.pt").is_file() and check_manifest(root) == []
+    _run_recipe(
+        "collect",
+        [
+            "suite=mujoco",
+            "suite_envs=[Pendulum-v1]",
+            "size=300",
+            f"snapshot_root={root}",
+            f"out_dir={out / 'data'}",
+            f"hydra.run.dir={out / 'collect'}",
+        ],
+        monkeypatch,
+    )
+    summary = json.loads((out / "collect" / "summary.json").read_text())
+    assert [d["quality"] for d in summary["datasets"]] == list(QUALITIES)
+    assert len(list((out / "data").glob("pendulum-*-v5.hdf5"))) == 5
+    with pytest.raises(SystemExit):  # hydra reports the error and exits
+        _run_recipe("collect", ["suite=atari", f"hydra.run.dir={out / 'bad'}"], monkeypatch)
+    assert "suite='atari' is unknown" in capsys.readouterr().err

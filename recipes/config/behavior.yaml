@@ -18,7 +18,9 @@ medium_target: null          # null: D4RL's medium return (Hopper 1420, HalfChee
 steps_after_target: null     # stop this many steps after first reaching the medium target (null: never)
 run_dir: null                # checkpoints + snapshots; null: hydra's run dir. Reuse it to resume.
 resume: true
-publish: false               # copy the chosen snapshots into torchrl_maple/behavior/snapshots/
+train: true                  # false: only summarise (and publish) the evaluations already in run_dir
+publish: false               # copy the chosen snapshots into publish_root and update its manifest
+publish_root: null           # null: the package's torchrl_maple/behavior/snapshots/
 n_replay: 4                  # snapshots before medium kept for medium-replay
 threads: 1                   # torch.set_num_threads
 logger: csv                  # a torchrl.record.loggers.get_logger type
