@@ -132,6 +132,7 @@ class SequenceSACLoss(nn.Module):
             delay_qvalue=True, scalar_output_mode="exclude",
         )
         self.sac.loss_mask_key = K.VALID
+        _ = self.sac.target_entropy  # materialise the lazy buffer: state_dicts match from the start
         self.sac.make_value_estimator(gamma=gamma)
         self.gamma = gamma
 

@@ -70,7 +70,7 @@ def load_checkpoint(trainer, path: str) -> dict:
         trainer.loss.load_state_dict(state["loss"])
     except RuntimeError as err:
         raise ValueError(f"checkpoint {path!r} does not fit these networks (other dims or "
-                         f"algo?): {str(err).splitlines()[0]}") from None
+                         f"algo?): {err}") from None
     for name, opt in trainer.optimizers.items():
         opt.load_state_dict(state["optimizers"][name])
     trainer.epoch = int(state["epoch"])

@@ -1,0 +1,204 @@
+"""The MAPLE/MOPO trainer: hooks, hidden states, batches, checkpoints, resume, summary."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_maple.data import collect_dataset
+from torchrl_maple.envs import EnsembleModelEnv
+from torchrl_maple.modules import ContextExtractor, make_actor, make_critic
+from torchrl_maple.objectives import SequenceSACLoss
+from torchrl_maple.trainers import (
+    Checkpointing,
+    HiddenStateRefresh,
+    LogMetrics,
+    MapleConfig,
+    MapleTrainer,
+    TerminationRule,
+    UncertaintyPenalty,
+    load_checkpoint,
+    offline_hidden_states,
+    save_checkpoint,
+)
+from torchrl_maple.trainers.world_model import train_world_model
+
+HID = 16
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    dataset = collect_dataset("Pendulum-v1", 600, seed=0, progress=False)
+    model, _ = train_world_model(dataset, num_members=3, num_elites=2, hidden=16, layers=2,
+                                 max_epochs=2, progress=False)
+    return dataset, model
+
+
+def _trainer(pendulum, *, recurrent=True, hooks=(), seed=0, real_ratio=0.25, epochs=3, **kw):
+    dataset, model = pendulum
+    env = None
+    if real_ratio < 1.0:
+        env = EnsembleModelEnv(model, stats=dataset.stats, termination="none",
+                               penalty_coef=0.0, penalty_clip=None, action_bounds=(-2.0, 2.0))
+    torch.manual_seed(seed)
+    ctx = 4 if recurrent else None
+    extractors = ()
+    if recurrent:
+        extractors = (ContextExtractor(3, 1, hidden_size=HID, context_dim=4),
+                      ContextExtractor(3, 1, hidden_size=HID, context_dim=4,
+                                       hidden_key="value_hidden", context_key="value_context"))
+    loss = SequenceSACLoss(
+        make_actor(3, 1, context_dim=ctx, hidden=(32,), action_low=-2.0, action_high=2.0),
+        make_critic(3, 1, context_dim=ctx, hidden=(32,)), *extractors, action_dim=1)
+    config = MapleConfig(horizon=4, rollout_batch_size=40, model_pool_size=100, batch_size=8,
+                         real_ratio=real_ratio, steps_per_epoch=3, epochs=epochs, seed=seed)
+    return MapleTrainer(dataset, env, loss, config, hooks=hooks, progress=False, **kw)
+
+
+def test_offline_hidden_states_match_a_single_step_pass(pendulum):
+    dataset, _ = pendulum
+    phi = ContextExtractor(3, 1, hidden_size=HID)
+    hidden = offline_hidden_states(phi, dataset.data)
+    data = dataset.data
+    h = torch.zeros(1, 1, HID)
+    for i in range(400):  # two Pendulum episodes of 200 steps
+        if data["step_count"][i] == 0:
+            h = torch.zeros(1, 1, HID)
+        torch.testing.assert_close(hidden[i:i + 1], h, atol=1e-5, rtol=1e-5)
+        td = TensorDict({"observation": data["observation"][i:i + 1],
+                         "prev_action": data["prev_action"][i:i + 1], "policy_hidden": h,
+                         "is_init": torch.zeros(1, 1, dtype=torch.bool)}, [1])
+        h = phi(td)["next", "policy_hidden"]
+
+
+def test_batches_mix_real_and_model_segments(pendulum):
+    trainer = _trainer(pendulum)
+    assert (trainer.n_real, trainer.n_model) == (2, 6)
+    trainer.refresh_hidden_states()
+    rollout = trainer.rollout_round()
+    assert rollout.shape == (40, 4) and len(trainer.model_pool) == 40
+    batch = trainer.sample_batch()
+    assert batch.shape == (8, 4)
+    assert batch["policy_hidden"].shape == (8, 4, 1, HID)
+    out = trainer.update(batch)
+    assert torch.isfinite(out["loss_qvalue"])
+    mopo = _trainer(pendulum, recurrent=False)
+    n_valid = int(mopo.rollout_round()["valid"].sum()) + int(mopo.rollout_round()["valid"].sum())
+    assert len(mopo.model_pool) == n_valid  # imagined steps flattened into transitions
+    assert mopo.sample_batch().shape == (8, 1)
+
+
+def test_penalty_hook_matches_hand_computation():
+    hook = UncertaintyPenalty(coef=0.5, clip=3.0)
+    rollout = TensorDict({"valid": torch.tensor([[True, False]]),
+                          "next": {"raw_reward": torch.tensor([[[1.0], [2.0]]]),
+                                   "penalty": torch.tensor([[[5.0], [1.0]]]),
+                                   "reward": torch.zeros(1, 2, 1)}}, [1, 2])
+    out = hook.post_rollout(None, rollout)
+    torch.testing.assert_close(out["next", "reward"], torch.tensor([[[1.0 - 1.5], [2.0 - 0.5]]]))
+    metrics = {}
+    hook.post_epoch(None, metrics)
+    assert metrics["rollout/penalty"] == pytest.approx(3.0)  # the valid step only, clipped
+    with pytest.raises(ValueError, match="penalty"):
+        UncertaintyPenalty(coef=-1.0)
+
+
+def test_hooks_compose_order_and_removal(pendulum):
+    calls = []
+
+    class Spy:
+        priority = 1
+
+        def pre_epoch(self, trainer):
+            calls.append(("pre", trainer.epoch))
+
+        def post_rollout(self, trainer, rollout):
+            calls.append(("rollout", rollout.shape[0]))
+            return rollout
+
+    rule = TerminationRule(lambda o, a, n: n[..., 0] > 10.0, clip_bounds=(-5.0, 5.0))
+    trainer = _trainer(pendulum, hooks=[UncertaintyPenalty(), rule, Spy()], epochs=2)
+    assert [type(h).__name__ for h in trainer.hooks] == ["Spy", "TerminationRule",
+                                                         "UncertaintyPenalty"]
+    trainer.remove_hook(UncertaintyPenalty)
+    summary = trainer.train()
+    assert calls == [("pre", 0), ("rollout", 40), ("pre", 1), ("rollout", 40)]
+    assert trainer.model_env.termination_fn is rule.fn
+    assert float(trainer.model_env.obs_high.max()) == 5.0
+    assert summary["epochs"] == 2
+
+
+def test_offline_only_and_bad_config(pendulum):
+    trainer = _trainer(pendulum, real_ratio=1.0, epochs=1)
+    assert trainer.n_model == 0 and trainer.train()["epochs"] == 1
+    with pytest.raises(ValueError, match="model_env"):
+        MapleTrainer(pendulum[0], None, trainer.loss, MapleConfig(real_ratio=0.5))
+    with pytest.raises(ValueError, match="horizon"):
+        MapleConfig(horizon=0)
+    with pytest.raises(ValueError, match="real_ratio"):
+        MapleConfig(real_ratio=1.5)
+
+
+def test_checkpoint_round_trip(pendulum, tmp_path):
+    trainer = _trainer(pendulum, epochs=1)
+    trainer.train()
+    path = save_checkpoint(trainer, str(tmp_path / "ck.pt"))
+    assert not [p for p in os.listdir(tmp_path) if ".tmp" in p]
+    other = _trainer(pendulum, seed=1)
+    assert not _same(other.loss.state_dict(), trainer.loss.state_dict())
+    load_checkpoint(other, path)
+    assert _same(other.loss.state_dict(), trainer.loss.state_dict())
+    assert other.epoch == 1 and other.history == trainer.history
+    a = trainer.optimizers["actor"].state_dict()["state"][0]["exp_avg"]
+    torch.testing.assert_close(other.optimizers["actor"].state_dict()["state"][0]["exp_avg"], a)
+    with pytest.raises(FileNotFoundError, match="checkpoint"):
+        load_checkpoint(other, str(tmp_path / "missing.pt"))
+
+
+def test_killed_run_resumes_from_its_last_checkpoint(pendulum, tmp_path):
+    from torchrl.record.loggers import CSVLogger
+
+    class Kill:
+        priority = 99  # after the checkpoint
+
+        def post_epoch(self, trainer, metrics):
+            if trainer.epoch == 2:
+                raise KeyboardInterrupt
+
+    ckpt = str(tmp_path / "ckpt")
+    first = _trainer(pendulum, epochs=4, output_dir=str(tmp_path),
+                     hooks=[Checkpointing(ckpt, every=1, keep_all=True), Kill()])
+    with pytest.raises(KeyboardInterrupt):
+        first.train()
+    saved = torch.load(os.path.join(ckpt, "checkpoint_0002.pt"), weights_only=False)
+
+    seen = {}
+
+    class Check:
+        priority = 0
+
+        def pre_epoch(self, trainer):
+            if "state" not in seen:
+                seen["epoch"] = trainer.epoch
+                seen["state"] = _same(trainer.loss.state_dict(), saved["loss"])
+
+    logger = CSVLogger("run", log_dir=str(tmp_path / "logs"))
+    second = _trainer(pendulum, epochs=4, seed=7, output_dir=str(tmp_path),
+                      hooks=[Checkpointing(ckpt, every=1, resume=True), Check(),
+                             HiddenStateRefresh(4), LogMetrics(logger)])
+    summary = second.train()
+    assert seen == {"epoch": 2, "state": True}
+    assert summary["epochs"] == 4
+    assert [m["epoch"] for m in second.history] == [1, 2, 3, 4]
+    with open(tmp_path / "summary.json") as f:
+        assert json.load(f)["epochs"] == 4
+    logged = [os.path.join(d, f) for d, _, fs in os.walk(tmp_path / "logs") for f in fs]
+    assert any("loss_qvalue" in p for p in logged) and any("time" in p for p in logged), logged
+
+
+def _same(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
