@@ -74,6 +74,12 @@ def reference_returns(
     Returns:
         ``{"worlds": {world: {kind: return}}, "average": {kind: expected return}}``, the average
         taken over worlds drawn from ``world_probs`` (default uniform).
+
+    Examples:
+        >>> reference_returns()["average"]
+        {'optimal': 20.0, 'probe_reduce': 16.0, 'conservative': 5.0}
+        >>> reference_returns(ghost_reward=-1.0)["worlds"]["ghost"]["probe_reduce"]
+        3.0
     """
     rewards = world_rewards(
         ghost_reward=ghost_reward, treasure_reward=treasure_reward, apple_reward=apple_reward

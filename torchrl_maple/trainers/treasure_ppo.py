@@ -248,6 +248,18 @@ def train_ppo(
 
     ``return`` is the undiscounted training return before the penalty, ``up_rate`` the fraction of
     "up" actions; ``callback(iteration, metrics)`` is called after each iteration (logging).
+
+    Examples:
+        >>> from torchrl_maple.envs.treasure import TreasureExplorerEnv
+        >>> agent = make_adaptable_agent(hidden_size=8, context_dim=4, num_cells=(8,))
+        >>> cfg = PPOConfig(num_envs=16, iterations=2)
+        >>> history = train_ppo(agent, TreasureExplorerEnv(16, seed=0), cfg)
+        >>> sorted(history[-1])
+        ['entropy', 'loss_critic', 'loss_objective', 'return', 'up_rate']
+        >>> deploy = lambda w: agent.wrap_env(TreasureExplorerEnv(2, world=w))
+        >>> res = evaluate(agent.policy(), deploy)
+        >>> sorted(res["ghost"])
+        ['cumulative', 'return', 'up']
     """
     env = agent.wrap_env(env)
     horizon = _horizon(env)
