@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-torch.set_num_threads(min(2, torch.get_num_threads()))
+# Small tensors: one thread avoids two threads fighting over the CI machine's two cores.
+torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session")
