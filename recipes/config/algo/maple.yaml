@@ -1,0 +1,13 @@
+# MAPLE (paper App. B): separate GRU(128) context extractors for policy and critics, z of 16.
+name: maple
+context: true
+hidden_size: 128          # GRU units
+context_dim: 16           # size of z ("not much larger than the state")
+actor_hidden: [256, 256]
+critic_hidden: [256, 256]
+horizon: 10               # H: rollout length and segment length
+penalty_coef: 0.25        # lambda (halfcheetah-medium-expert: 5.0)
+penalty_clip: 40.0        # U clipped to [0, 40] (App. B.2.2)
+penalty_over: all         # max over all members (TF) or elites (PT)
+member_choice: trajectory # one member per imagined trajectory (Alg. 1); step: TF's per-step choice
+termination: null         # null: the env family's rule (hopper, walker2d, halfcheetah, ...)

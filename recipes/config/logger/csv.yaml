@@ -1,0 +1,2 @@
+# torchrl.record.loggers.CSVLogger into <run dir>/logs
+type: csv

@@ -1,0 +1,2 @@
+# torchrl.record.loggers.TensorboardLogger (pip install tensorboard)
+type: tensorboard
