@@ -1,0 +1,153 @@
+"""The main job at reduced scale (``make demo``): MAPLE and MOPO on one HalfCheetah-v5 dataset.
+
+1. a HalfCheetah-v5 dataset: the shipped ``medium`` behaviour snapshot if the package has one,
+   else uniform-random actions (``collect_dataset``);
+2. one dynamics ensemble trained on it (shared by both algorithms here);
+3. MAPLE (GRU context, H = 10, lambda = 0.25, clip 40) and MOPO (no context, per-task H and
+   lambda) on the same trainer, with the recipe's config (``recipes/config/maple.yaml``) and
+   reduced sizes (fewer starts, pool, batch, steps, epochs, evaluation episodes);
+4. deployment in the real env, a table of return and D4RL normalized score (last and best), and
+   ``learning_curves.png``; all under ``outputs/demo/`` (``--out``).
+
+    .venv/bin/python recipes/demo.py                 # ~6-9 min on 2 shared cores
+    .venv/bin/python recipes/demo.py --epochs 4 --steps 50 --size 10000   # a quicker look
+
+The paper's scale is ``python recipes/maple.py dataset.path=FILE`` (defaults = the paper).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from utils import make_logger, make_trainer, make_world_model  # noqa: E402
+
+from torchrl_maple.data import collect_dataset, read_d4rl  # noqa: E402
+from torchrl_maple.evaluation import safe_normalized_score  # noqa: E402
+from torchrl_maple.trainers import UncertaintyPenalty  # noqa: E402
+
+CONFIG_DIR = str(Path(__file__).resolve().parent / "config")
+ENV_ID = "HalfCheetah-v5"
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="outputs/demo")
+    p.add_argument("--size", type=int, default=20_000, help="transitions in the dataset")
+    p.add_argument("--members", type=int, default=7, help="ensemble members (paper: 20)")
+    p.add_argument("--epochs", type=int, default=10, help="policy epochs (paper: 1000)")
+    p.add_argument("--steps", type=int, default=150, help="SAC steps per epoch (paper: 1000)")
+    p.add_argument("--eval-episodes", type=int, default=3)
+    p.add_argument("--eval-every", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2)
+    return p.parse_args(argv)
+
+
+def make_demo_dataset(path: Path, size: int, seed: int):
+    """The shipped medium snapshot's data when available, else uniform-random actions."""
+    if path.exists():
+        return read_d4rl(path)
+    try:
+        from torchrl_maple.behavior.datasets import collect_quality
+
+        return collect_quality(ENV_ID, "medium", size=size, seed=seed, path=path)
+    except (ImportError, FileNotFoundError, KeyError, ValueError) as err:
+        print(f"[demo] no shipped medium snapshot ({type(err).__name__}): random data")
+    collect_dataset(ENV_ID, size, seed=seed, path=path, behavior="random")
+    return read_d4rl(path)
+
+
+def compose(overrides: list[str]):
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+        return hydra_compose(config_name="maple", overrides=overrides)
+
+
+def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
+    horizon_pool = 5 * 2_000
+    cfg = compose([
+        f"algo={algo}", f"seed={args.seed}", "progress=true",
+        "trainer.rollout_batch_size=2000", f"trainer.model_pool_size={horizon_pool}",
+        f"trainer.batch_size={32 if algo == 'maple' else 256}",
+        f"trainer.steps_per_epoch={args.steps}", f"trainer.epochs={args.epochs}",
+        f"trainer.eval_every={args.eval_every}", f"trainer.eval_episodes={args.eval_episodes}",
+        "trainer.checkpoint_every=5",
+    ])
+    run_dir = out / algo
+    logger = make_logger(cfg.logger, str(run_dir), algo)
+    trainer = make_trainer(cfg, dataset, model, ENV_ID, str(run_dir), logger=logger)
+    summary = trainer.train()
+    summary["H"] = trainer.config.horizon
+    summary["lambda"] = trainer.get_hook(UncertaintyPenalty).coef
+    return summary
+
+
+def plot(summaries: dict, behaviour_score: float | None, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for algo, s in summaries.items():
+        curve = s.get("curve", [])
+        ax.plot([c["epoch"] for c in curve], [c["normalized_score"] for c in curve], "o-",
+                label=algo.upper())
+    if behaviour_score is not None:
+        ax.axhline(behaviour_score, color="grey", ls="--", label="behaviour (data)")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("D4RL normalized score")
+    ax.set_title(f"{ENV_ID}, reduced scale")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> dict:
+    args = parse_args(argv)
+    torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    dataset = make_demo_dataset(out / f"halfcheetah-demo-{args.size}.hdf5", args.size, args.seed)
+    wm_cfg = compose([f"world_model.num_members={args.members}",
+                      f"world_model.num_elites={max(1, int(args.members / 7 * 5))}",
+                      "world_model.max_seconds=150"]).world_model
+    model, report = make_world_model(wm_cfg, dataset, out, seed=args.seed)
+    print(f"[demo] world model: {args.members} members, holdout MSE (elites) "
+          f"{report.get('holdout_mse_elites', float('nan')):.4f}, {report.get('epochs')} epochs")
+    summaries = {algo: run_algo(algo, args, dataset, model, out) for algo in ("maple", "mopo")}
+    behaviour = dataset.stats.return_mean
+    behaviour_score = safe_normalized_score(behaviour, ENV_ID)
+    plot(summaries, behaviour_score, out / "learning_curves.png")
+    rows = [("behaviour data", behaviour, behaviour_score, behaviour, behaviour_score, "-", "-")]
+    rows += [(a.upper(), s["last_return"], s["last_normalized_score"], s["best_return"],
+              s["best_normalized_score"], s["H"], s["lambda"]) for a, s in summaries.items()]
+    print(f"\n{ENV_ID}: {len(dataset)} transitions ({dataset.metadata.get('behavior_policy')}), "
+          f"{args.epochs} epochs x {args.steps} steps, {args.eval_episodes} eval episodes")
+    print("| algo | last return | last score | best return | best score | H | lambda |")
+    print("|---|---|---|---|---|---|---|")
+    for name, lr, ls, br, bs, h, lam in rows:
+        print(f"| {name} | {lr:.1f} | {ls:.2f} | {br:.1f} | {bs:.2f} | {h} | {lam} |")
+    total = time.perf_counter() - t0
+    print(f"\nlearning curves: {out / 'learning_curves.png'}; total {total:.0f} s")
+    result = {"summaries": summaries, "behaviour_return": behaviour, "seconds": total,
+              "world_model": {k: v for k, v in report.items() if k != "history"}}
+    (out / "demo_summary.json").write_text(json.dumps(result, indent=1, default=str))
+    return result
+
+
+if __name__ == "__main__":
+    main()
