@@ -148,14 +148,14 @@ def test_rollout_keeps_model_index_fixed_and_drawn_from_elites():
 
 
 def test_rollout_stops_at_termination_with_valid_mask():
-    # s0 = k / 2 on dim 0, +1 per step; terminate once s'[0] >= 3: the first done is step t_k
+    # s0 on dim 0, +1 per step; terminate once s'[0] >= 2.9: the first done is step t_k
     env = EnsembleModelEnv(
-        constant_model(), stats=_stats(), termination=lambda o, a, s: s[:, :1] >= 3
+        constant_model(), stats=_stats(), termination=lambda o, a, s: s[:, :1] >= 2.9
     )
     start = _start(4)
     start["observation"][:, 0] = torch.tensor([0.0, 0.5, 1.0, 2.5])
     traj = imagine(env, start, None, horizon=5)
-    first_done = [2, 2, 1, 0]  # s' = s0 + t + 1 >= 3
+    first_done = [2, 2, 1, 0]  # s' = s0 + t + 1 >= 2.9
     for row, t_done in enumerate(first_done):
         assert traj["next", "terminated"][row, t_done].item()
         assert not traj["next", "terminated"][row, :t_done].any()

@@ -53,7 +53,7 @@ class EnsembleModelEnv(ModelBasedEnvBase):
             :func:`default_clip_bounds`.
         carry_prev_action: write ``("next", "prev_action") = action`` for recurrent policies.
         action_bounds: ``(low, high)`` of the action spec (default ``(-1, 1)``).
-        chunk_size: rows per ensemble chunk.
+        chunk_size: rows per ensemble chunk (default: ``auto_chunk_size(E)``).
         device: torch device.
 
     Examples:
@@ -80,7 +80,7 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         clip_bounds=None,
         carry_prev_action: bool = True,
         action_bounds: tuple[float, float] = (-1.0, 1.0),
-        chunk_size: int = 512,
+        chunk_size: int | None = None,
         device="cpu",
     ):
         super().__init__(model, device=device, batch_size=None)
@@ -88,7 +88,7 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         self.termination_fn = get_termination(termination)
         self.penalty_coef, self.penalty_clip = float(penalty_coef), penalty_clip
         self.penalty_over, self.member_choice = penalty_over, member_choice
-        self.carry_prev_action, self.chunk_size = carry_prev_action, int(chunk_size)
+        self.carry_prev_action, self.chunk_size = carry_prev_action, chunk_size
         low, high = default_clip_bounds(stats) if clip_bounds is None else clip_bounds
         do, da = model.obs_dim, model.act_dim
         self.register_buffer(

@@ -14,6 +14,8 @@ member each row follows. They work on row chunks with reused activation buffers,
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
@@ -184,7 +186,8 @@ class GaussianEnsemble(nn.Module):
             obs: ``[N, do]``; act: ``[N, da]``; member: ``[N]`` member ids.
             penalty_members: the members the penalty maxes over (default all); ``member`` must
                 be among them. Only these members are computed.
-            chunk_size: rows per chunk (512 keeps ``[E, chunk, 200]`` in cache).
+            chunk_size: rows per chunk; default :func:`auto_chunk_size` (keeps the
+                ``[E, chunk, hidden]`` activations in cache).
             generator: optional RNG for the Gaussian noise.
 
         Returns:
@@ -201,8 +204,13 @@ class GaussianEnsemble(nn.Module):
         pos = lut[member]
         if (pos < 0).any():
             raise ValueError("sample_step: some rows follow a member outside penalty_members")
-        weights = [(lin.weight[members], lin.bias[members]) for lin in self.trunk.linear_layers]
+        layers = self.trunk.linear_layers
+        if penalty_members is None:
+            weights = [(lin.weight, lin.bias) for lin in layers]
+        else:
+            weights = [(lin.weight[members], lin.bias[members]) for lin in layers]
         n_rows, e = obs.shape[0], members.numel()
+        chunk_size = auto_chunk_size(e) if chunk_size is None else int(chunk_size)
         out = obs.new_empty(n_rows, 2 * self.out_dim)
         norm = obs.new_empty(n_rows)
         bufs = [obs.new_empty(e, min(chunk_size, n_rows), self.hidden) for _ in range(2)]
@@ -222,6 +230,14 @@ class GaussianEnsemble(nn.Module):
         noise = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
         sample = mean.addcmul_(logvar.mul_(0.5).exp_(), noise)
         return sample[:, :1], sample[:, 1:], norm.sqrt_().unsqueeze(-1)
+
+
+def auto_chunk_size(num_members: int) -> int:
+    """Rows per rollout chunk: the power of two below ``6400 / E``, in ``[64, 1024]``.
+
+    Measured on a 2-core AVX-512 CPU: E = 20 -> 256 rows, E = 200 -> 64 rows were fastest.
+    """
+    return int(min(1024, max(64, 2 ** math.floor(math.log2(6400 / max(num_members, 1))))))
 
 
 def _ensemble_features(x: torch.Tensor, weights: list, bufs: list[torch.Tensor]) -> torch.Tensor:
