@@ -28,14 +28,17 @@ from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl
 from torchrl_maple.trainers.world_model import load_world_model, save_world_model, train_world_model
 
 
-def apply_preset(cfg: DictConfig) -> DictConfig:
-    """Merge ``cfg.presets[cfg.preset]`` over ``cfg`` (a clear error for an unknown preset)."""
+def apply_preset(cfg: DictConfig, overrides: list[str] = ()) -> DictConfig:
+    """Merge ``cfg.presets[cfg.preset]`` over ``cfg``, then the command line's ``a.b=v``
+    ``overrides`` again, so that they beat the preset (a clear error for an unknown preset)."""
     if cfg.get("preset") is None:
         return cfg
     presets = cfg.get("presets") or {}
     if cfg.preset not in presets:
         raise ValueError(f"unknown preset={cfg.preset!r}; known: {sorted(presets)}")
-    return OmegaConf.merge(cfg, presets[cfg.preset])
+    dotted = [o.lstrip("+~") for o in overrides if "." in o.split("=", 1)[0]]
+    dotted = [o for o in dotted if not o.startswith("hydra.")]
+    return OmegaConf.merge(cfg, presets[cfg.preset], OmegaConf.from_dotlist(dotted))
 
 
 def make_dataset(cfg: DictConfig, out_dir: Path) -> OfflineDataset:
@@ -89,7 +92,7 @@ def make_world_model(
 
 @hydra.main(version_base=None, config_path="config", config_name="train_world_model")
 def main(cfg: DictConfig) -> dict:
-    cfg = apply_preset(cfg)
+    cfg = apply_preset(cfg, list(HydraConfig.get().overrides.task))
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     dataset = make_dataset(cfg.dataset, out)

@@ -148,3 +148,28 @@ def test_bad_arguments_fail_clearly():
         train_world_model(ds, num_members=2, holdout_size=50, progress=False)
     with pytest.raises(ValueError, match="num_elites"):
         train_world_model(ds, num_members=2, num_elites=3, progress=False)
+
+
+def test_recipe_smoke(tmp_path):
+    """``recipes/train_world_model.py preset=smoke`` writes the model and summary.json."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cmd = [
+        sys.executable,
+        str(root / "recipes" / "train_world_model.py"),
+        "preset=smoke",
+        "dataset.generate_size=1200",
+        "world_model.max_epochs=2",
+        "progress=false",
+        f"hydra.run.dir={tmp_path}",
+    ]
+    subprocess.run(cmd, check=True, cwd=root, capture_output=True, timeout=300)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["epochs"] == 2 and len(summary["holdout_mse"]) == 3
+    assert len(summary["elites"]) == 2 and summary["env_id"] == "HalfCheetah-v5"
+    model = load_world_model(tmp_path / "world_model.pt")
+    assert (model.obs_dim, model.act_dim) == (17, 6)
