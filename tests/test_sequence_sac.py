@@ -13,6 +13,15 @@ from torchrl_maple.objectives.sequence_sac import SequenceSACLoss, sequence_cont
 DO, DA, HID, CTX = 4, 2, 16, 3
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One torch thread: on a shared 2-core machine more threads only contend."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def _loss(recurrent=True, gamma=0.9):
     torch.manual_seed(0)
     if not recurrent:
@@ -134,6 +143,7 @@ def test_td_target_matches_hand_computation():
     steps = _segments(b=4, t=1)
     steps["next", "terminated"][0] = True
     steps["next", "done"][0] = True
+    steps["next", "done"][1] = True  # a time-limit truncation still bootstraps
     _, critic_td = loss.sac_inputs(steps)
     torch.manual_seed(5)
     target = loss.sac._compute_target_v2(critic_td)
