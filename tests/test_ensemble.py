@@ -107,13 +107,19 @@ def test_logvar_soft_bounds_and_normaliser():
         model.set_normalizer((torch.zeros(3), torch.ones(3)))
 
 
-def test_sample_step_penalty_and_sample_equal_hand_computation():
+@pytest.mark.parametrize("block", [1, 2, 20])
+def test_sample_step_penalty_and_sample_equal_hand_computation(block):
     torch.manual_seed(2)
     model = GaussianEnsemble(3, 2, num_members=5, hidden=16, layers=2)
     obs, act = torch.randn(37, 3), torch.randn(37, 2)
     member = torch.randint(0, 5, (37,))
     reward, delta, norm = model.sample_step(
-        obs, act, member, chunk_size=8, generator=torch.Generator().manual_seed(3)
+        obs,
+        act,
+        member,
+        chunk_size=8,
+        member_block=block,
+        generator=torch.Generator().manual_seed(3),
     )
     mean, logvar = model(obs, act)
     rows = torch.arange(37)
@@ -124,7 +130,7 @@ def test_sample_step_penalty_and_sample_equal_hand_computation():
     torch.testing.assert_close(torch.cat([reward, delta], -1), hand, rtol=1e-5, atol=1e-5)
     elites = torch.tensor([1, 3])
     member = elites[torch.randint(0, 2, (37,))]
-    _, _, norm_e = model.sample_step(obs, act, member, penalty_members=elites)
+    _, _, norm_e = model.sample_step(obs, act, member, penalty_members=elites, member_block=block)
     torch.testing.assert_close(
         norm_e.squeeze(-1),
         torch.sqrt(torch.exp(logvar[elites]).sum(-1)).max(0).values,

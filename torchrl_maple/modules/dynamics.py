@@ -177,66 +177,82 @@ class GaussianEnsemble(nn.Module):
         member: torch.Tensor,
         *,
         penalty_members: torch.Tensor | None = None,
-        chunk_size: int = 512,
+        chunk_size: int | None = None,
+        member_block: int = 20,
         generator: torch.Generator | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One imagined step of ``N`` rows, row ``n`` following member ``member[n]``.
+
+        The work is tiled in row chunks x member blocks, so that each block's
+        ``[block, chunk, hidden]`` activations stay in cache whatever E is (E = 200 runs the
+        same kernels as E = 20, ten times); the penalty is a running max over the blocks.
 
         Args:
             obs: ``[N, do]``; act: ``[N, da]``; member: ``[N]`` member ids.
             penalty_members: the members the penalty maxes over (default all); ``member`` must
                 be among them. Only these members are computed.
-            chunk_size: rows per chunk; default :func:`auto_chunk_size` (keeps the
-                ``[E, chunk, hidden]`` activations in cache).
+            chunk_size: rows per chunk; default :func:`auto_chunk_size` of the block size.
+            member_block: members per block (20).
             generator: optional RNG for the Gaussian noise.
 
         Returns:
             ``reward [N, 1]``, ``delta [N, do]`` sampled from the chosen member's Gaussian, and
             ``std_norm [N, 1] = max_i ||exp(lv_i / 2)||_2`` over ``penalty_members`` (unclipped).
         """
-        members = (
-            torch.arange(self.num_members, device=obs.device)
-            if penalty_members is None
-            else penalty_members.to(obs.device)
-        )
-        lut = torch.full((self.num_members,), -1, dtype=torch.long, device=obs.device)
-        lut[members] = torch.arange(members.numel(), device=obs.device)
+        device = obs.device
+        members = torch.arange(self.num_members, device=device)
+        if penalty_members is not None:
+            members = penalty_members.to(device)
+        lut = torch.full((self.num_members,), -1, dtype=torch.long, device=device)
+        lut[members] = torch.arange(members.numel(), device=device)
         pos = lut[member]
         if (pos < 0).any():
             raise ValueError("sample_step: some rows follow a member outside penalty_members")
         layers = self.trunk.linear_layers
-        if penalty_members is None:
+        if penalty_members is None:  # views, no copy
             weights = [(lin.weight, lin.bias) for lin in layers]
         else:
             weights = [(lin.weight[members], lin.bias[members]) for lin in layers]
         n_rows, e = obs.shape[0], members.numel()
-        chunk_size = auto_chunk_size(e) if chunk_size is None else int(chunk_size)
+        block = max(1, min(int(member_block), e))
+        chunk = auto_chunk_size(block) if chunk_size is None else int(chunk_size)
         out = obs.new_empty(n_rows, 2 * self.out_dim)
-        norm = obs.new_empty(n_rows)
-        bufs = [obs.new_empty(e, min(chunk_size, n_rows), self.hidden) for _ in range(2)]
-        for start in range(0, n_rows, chunk_size):  # a loop over row chunks, for the cache
-            rows = slice(start, start + chunk_size)
+        norm = obs.new_full((n_rows,), -1.0)
+        bufs = [obs.new_empty(block, min(chunk, n_rows), self.hidden) for _ in range(2)]
+        for start in range(0, n_rows, chunk):  # tiling loops: row chunks x member blocks
+            rows = slice(start, start + chunk)
             x = self.normalize_inputs(obs[rows], act[rows])
-            n = x.shape[0]
-            h = _ensemble_features(x, weights[:-1], [b[:, :n] for b in bufs])
-            w_out, b_out = weights[-1]
-            y = torch.baddbmm(b_out, h, w_out)  # [e, n, 2 * out]
-            logvar = self.bound_logvar(y[..., self.out_dim :])
-            norm[rows] = logvar.exp().sum(-1).amax(0)
-            idx = torch.arange(n, device=obs.device)
-            out[rows, : self.out_dim] = y[pos[rows], idx, : self.out_dim]
-            out[rows, self.out_dim :] = logvar[pos[rows], idx]
+            for e0 in range(0, e, block):
+                sub = [(w[e0 : e0 + block], b[e0 : e0 + block]) for w, b in weights]
+                self._block_step(x, sub, bufs, pos[rows] - e0, out[rows], norm[rows])
         mean, logvar = out.split(self.out_dim, dim=-1)
-        noise = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        noise = torch.randn(mean.shape, generator=generator, device=device, dtype=mean.dtype)
         sample = mean.addcmul_(logvar.mul_(0.5).exp_(), noise)
         return sample[:, :1], sample[:, 1:], norm.sqrt_().unsqueeze(-1)
 
+    def _block_step(self, x, weights, bufs, pos, out, norm) -> None:
+        """Members of one block on one row chunk: update ``norm`` (running max of the summed
+        variance) and write ``out = [mean, logvar]`` of the rows whose member ``pos`` is here."""
+        n, size = x.shape[0], weights[0][0].shape[0]
+        h = _ensemble_features(x, weights[:-1], [b[:size, :n] for b in bufs])
+        w_out, b_out = weights[-1]
+        y = torch.baddbmm(b_out, h, w_out)  # [size, n, 2 * out]
+        logvar = self.bound_logvar(y[..., self.out_dim :])
+        torch.maximum(norm, logvar.exp().sum(-1).amax(0), out=norm)
+        here = (pos >= 0) & (pos < size)
+        if here.all():
+            idx = torch.arange(n, device=x.device)
+            out[:, : self.out_dim] = y[pos, idx, : self.out_dim]
+            out[:, self.out_dim :] = logvar[pos, idx]
+        elif here.any():
+            idx = here.nonzero().squeeze(-1)
+            out[idx, : self.out_dim] = y[pos[idx], idx, : self.out_dim]
+            out[idx, self.out_dim :] = logvar[pos[idx], idx]
+
 
 def auto_chunk_size(num_members: int) -> int:
-    """Rows per rollout chunk: the power of two below ``6400 / E``, in ``[64, 1024]``.
-
-    Measured on a 2-core AVX-512 CPU: E = 20 -> 256 rows, E = 200 -> 64 rows were fastest.
-    """
+    """Rows per rollout chunk for a block of ``num_members``: the power of two below
+    ``6400 / E``, in ``[64, 1024]`` (measured here: 20 members -> 256 rows was fastest)."""
     return int(min(1024, max(64, 2 ** math.floor(math.log2(6400 / max(num_members, 1))))))
 
 
