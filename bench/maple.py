@@ -3,16 +3,19 @@
 * ``grad_step_ms``: one sequence-SAC gradient step (actor + policy GRU, critics + value GRU,
   alpha, target update) on 256 segments of H = 10, HalfCheetah dims (17 / 6), GRU 128, z 16,
   MLPs 256 x 256; also MOPO's step (256 transitions, no GRU) for comparison;
+* ``*_cpu_*``: the process CPU time of the same work (the machine is shared: wall time
+  depends on the load, reported as ``load_average_1min``);
 * ``rollout_round_s``: one rollout round, 50,000 start states x 10 steps through the MAPLE policy
   (GRU + actor) and an m = 20 ensemble (4 x 200, penalty over all members).
 
-    .venv/bin/python bench/maple.py [--steps 10] [--starts 50000] [--members 20] [--threads 2]
+    .venv/bin/python bench/maple.py [--steps 10] [--starts 50000] [--members 20] [--threads 1]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 
@@ -68,10 +71,10 @@ def time_grad_step(recurrent: bool, steps: int) -> float:
 
     for _ in range(2):
         step()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         step()
-    return 1000 * (time.perf_counter() - t0) / steps
+    return (1000 * (time.perf_counter() - t0) / steps, 1000 * (time.process_time() - c0) / steps)
 
 
 def time_rollout(starts: int, members: int, horizon: int = 10) -> dict:
@@ -86,11 +89,12 @@ def time_rollout(starts: int, members: int, horizon: int = 10) -> dict:
     start["is_init"] = torch.zeros(starts, 1, dtype=torch.bool)
     with set_exploration_type(ExplorationType.RANDOM):
         imagine(env, start[:1000], policy, horizon)  # warm-up
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         traj = imagine(env, start, policy, horizon)
-        seconds = time.perf_counter() - t0
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     assert traj.shape == (starts, horizon)
-    return {"rollout_round_s": seconds, "rollout_model_steps_per_s": starts * horizon / seconds,
+    return {"rollout_round_s": seconds, "rollout_round_cpu_s": cpu,
+            "rollout_model_steps_per_s": starts * horizon / seconds,
             "starts": starts, "horizon": horizon, "members": members}
 
 
@@ -99,16 +103,18 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=10)
     p.add_argument("--starts", type=int, default=50_000)
     p.add_argument("--members", type=int, default=20)
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--threads", type=int, default=1)
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    maple_ms, maple_cpu_ms = time_grad_step(True, args.steps)
+    mopo_ms, mopo_cpu_ms = time_grad_step(False, args.steps)
     out = {
         "machine": platform.processor() or platform.machine(), "threads": args.threads,
-        "torch": torch.__version__,
-        "grad_step_ms": time_grad_step(True, args.steps),
+        "torch": torch.__version__, "load_average_1min": os.getloadavg()[0],
+        "grad_step_ms": maple_ms, "grad_step_cpu_ms": maple_cpu_ms,
         "grad_step_segments": 256, "grad_step_horizon": 10,
-        "mopo_grad_step_ms": time_grad_step(False, args.steps),
+        "mopo_grad_step_ms": mopo_ms, "mopo_grad_step_cpu_ms": mopo_cpu_ms,
         **time_rollout(args.starts, args.members),
     }
     print(json.dumps(out))

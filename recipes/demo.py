@@ -44,7 +44,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--size", type=int, default=20_000, help="transitions in the dataset")
     p.add_argument("--members", type=int, default=7, help="ensemble members (paper: 20)")
     p.add_argument("--epochs", type=int, default=10, help="policy epochs (paper: 1000)")
-    p.add_argument("--steps", type=int, default=150, help="SAC steps per epoch (paper: 1000)")
+    p.add_argument("--steps", type=int, default=250, help="SAC steps per epoch (paper: 1000)")
     p.add_argument("--eval-episodes", type=int, default=3)
     p.add_argument("--eval-every", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)

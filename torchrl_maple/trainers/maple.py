@@ -267,7 +267,8 @@ class MapleTrainer:
     def train(self) -> dict:
         """Run epochs ``self.epoch .. config.epochs``; returns the summary (also written)."""
         self._call("on_train_start")
-        bar = tqdm(total=self.config.epochs, initial=self.epoch, desc="maple", unit="epoch",
+        name = "maple" if self.recurrent else "mopo"
+        bar = tqdm(total=self.config.epochs, initial=self.epoch, desc=name, unit="epoch",
                    disable=not self.progress)
         while self.epoch < self.config.epochs:
             self._call("pre_epoch")
