@@ -132,8 +132,8 @@ def make_logger(cfg: DictConfig, out_dir: str, name: str):
 
     kwargs = {}
     if cfg.type == "wandb":
-        kwargs = {"project": cfg.get("project", "torchrl_maple"),
-                  "offline": os.environ.get("WANDB_MODE") != "online"}
+        kwargs = {"wandb_kwargs": {"project": cfg.get("project", "torchrl_maple"),
+                                   "offline": os.environ.get("WANDB_MODE") != "online"}}
     return get_logger(cfg.type, logger_name=os.path.join(out_dir, "logs"),
                       experiment_name=name, **kwargs)
 
