@@ -169,7 +169,7 @@ def main() -> None:
         big = e >= 100
         n, h = (args.rows_200, args.horizon_200) if big else (args.rows, args.horizon)
         entry = bench_train(model, steps=2 if big else 5)
-        entry["chunk"] = auto_chunk_size(e) if args.chunk is None else args.chunk
+        entry["chunk"] = auto_chunk_size(min(e, 20)) if args.chunk is None else args.chunk
         entry.update(bench_rollout(model, n, h, entry["chunk"]))
         n_loop, h_loop = (n, h) if big else (max(n // 5, 1), 2)
         entry["loop_rollout_steps_per_s"] = loop_rollout(model, n_loop, h_loop)
