@@ -36,23 +36,36 @@ def make_loss(recurrent: bool) -> SequenceSACLoss:
     ctx = 16 if recurrent else None
     extractors = ()
     if recurrent:
-        extractors = (ContextExtractor(DO, DA),
-                      ContextExtractor(DO, DA, hidden_key="value_hidden",
-                                       context_key="value_context"))
-    return SequenceSACLoss(make_actor(DO, DA, context_dim=ctx),
-                           make_critic(DO, DA, context_dim=ctx), *extractors, action_dim=DA)
+        extractors = (
+            ContextExtractor(DO, DA),
+            ContextExtractor(DO, DA, hidden_key="value_hidden", context_key="value_context"),
+        )
+    return SequenceSACLoss(
+        make_actor(DO, DA, context_dim=ctx),
+        make_critic(DO, DA, context_dim=ctx),
+        *extractors,
+        action_dim=DA,
+    )
 
 
 def fake_segments(b: int, t: int) -> TensorDict:
-    return TensorDict({
-        "observation": torch.randn(b, t, DO), "action": torch.rand(b, t, DA) * 2 - 1,
-        "prev_action": torch.rand(b, t, DA) * 2 - 1, "valid": torch.ones(b, t, dtype=torch.bool),
-        "policy_hidden": torch.zeros(b, 1, 128).unsqueeze(1).expand(b, t, 1, 128),
-        "value_hidden": torch.zeros(b, 1, 128).unsqueeze(1).expand(b, t, 1, 128),
-        "next": {"observation": torch.randn(b, t, DO), "reward": torch.randn(b, t, 1),
-                 "terminated": torch.zeros(b, t, 1, dtype=torch.bool),
-                 "done": torch.zeros(b, t, 1, dtype=torch.bool)},
-    }, [b, t])
+    return TensorDict(
+        {
+            "observation": torch.randn(b, t, DO),
+            "action": torch.rand(b, t, DA) * 2 - 1,
+            "prev_action": torch.rand(b, t, DA) * 2 - 1,
+            "valid": torch.ones(b, t, dtype=torch.bool),
+            "policy_hidden": torch.zeros(b, 1, 128).unsqueeze(1).expand(b, t, 1, 128),
+            "value_hidden": torch.zeros(b, 1, 128).unsqueeze(1).expand(b, t, 1, 128),
+            "next": {
+                "observation": torch.randn(b, t, DO),
+                "reward": torch.randn(b, t, 1),
+                "terminated": torch.zeros(b, t, 1, dtype=torch.bool),
+                "done": torch.zeros(b, t, 1, dtype=torch.bool),
+            },
+        },
+        [b, t],
+    )
 
 
 def time_grad_step(recurrent: bool, steps: int) -> float:
@@ -93,9 +106,14 @@ def time_rollout(starts: int, members: int, horizon: int = 10) -> dict:
         traj = imagine(env, start, policy, horizon)
         seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     assert traj.shape == (starts, horizon)
-    return {"rollout_round_s": seconds, "rollout_round_cpu_s": cpu,
-            "rollout_model_steps_per_s": starts * horizon / seconds,
-            "starts": starts, "horizon": horizon, "members": members}
+    return {
+        "rollout_round_s": seconds,
+        "rollout_round_cpu_s": cpu,
+        "rollout_model_steps_per_s": starts * horizon / seconds,
+        "starts": starts,
+        "horizon": horizon,
+        "members": members,
+    }
 
 
 def main() -> None:
@@ -110,11 +128,16 @@ def main() -> None:
     maple_ms, maple_cpu_ms = time_grad_step(True, args.steps)
     mopo_ms, mopo_cpu_ms = time_grad_step(False, args.steps)
     out = {
-        "machine": platform.processor() or platform.machine(), "threads": args.threads,
-        "torch": torch.__version__, "load_average_1min": os.getloadavg()[0],
-        "grad_step_ms": maple_ms, "grad_step_cpu_ms": maple_cpu_ms,
-        "grad_step_segments": 256, "grad_step_horizon": 10,
-        "mopo_grad_step_ms": mopo_ms, "mopo_grad_step_cpu_ms": mopo_cpu_ms,
+        "machine": platform.processor() or platform.machine(),
+        "threads": args.threads,
+        "torch": torch.__version__,
+        "load_average_1min": os.getloadavg()[0],
+        "grad_step_ms": maple_ms,
+        "grad_step_cpu_ms": maple_cpu_ms,
+        "grad_step_segments": 256,
+        "grad_step_horizon": 10,
+        "mopo_grad_step_ms": mopo_ms,
+        "mopo_grad_step_cpu_ms": mopo_cpu_ms,
         **time_rollout(args.starts, args.members),
     }
     print(json.dumps(out))

@@ -48,8 +48,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--eval-episodes", type=int, default=3)
     p.add_argument("--eval-every", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1,
-                   help="torch threads (1 is fastest on a shared 2-core machine)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads (1 is fastest on a shared 2-core machine)",
+    )
     return p.parse_args(argv)
 
 
@@ -77,14 +81,21 @@ def compose(overrides: list[str]):
 
 def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
     horizon_pool = 5 * 2_000
-    cfg = compose([
-        f"algo={algo}", f"seed={args.seed}", "progress=true",
-        "trainer.rollout_batch_size=2000", f"trainer.model_pool_size={horizon_pool}",
-        f"trainer.batch_size={32 if algo == 'maple' else 256}",
-        f"trainer.steps_per_epoch={args.steps}", f"trainer.epochs={args.epochs}",
-        f"trainer.eval_every={args.eval_every}", f"trainer.eval_episodes={args.eval_episodes}",
-        "trainer.checkpoint_every=5",
-    ])
+    cfg = compose(
+        [
+            f"algo={algo}",
+            f"seed={args.seed}",
+            "progress=true",
+            "trainer.rollout_batch_size=2000",
+            f"trainer.model_pool_size={horizon_pool}",
+            f"trainer.batch_size={32 if algo == 'maple' else 256}",
+            f"trainer.steps_per_epoch={args.steps}",
+            f"trainer.epochs={args.epochs}",
+            f"trainer.eval_every={args.eval_every}",
+            f"trainer.eval_episodes={args.eval_episodes}",
+            "trainer.checkpoint_every=5",
+        ]
+    )
     run_dir = out / algo
     logger = make_logger(cfg.logger, str(run_dir), algo)
     trainer = make_trainer(cfg, dataset, model, ENV_ID, str(run_dir), logger=logger)
@@ -103,8 +114,12 @@ def plot(summaries: dict, behaviour_score: float | None, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(6, 4))
     for algo, s in summaries.items():
         curve = s.get("curve", [])
-        ax.plot([c["epoch"] for c in curve], [c["normalized_score"] for c in curve], "o-",
-                label=algo.upper())
+        ax.plot(
+            [c["epoch"] for c in curve],
+            [c["normalized_score"] for c in curve],
+            "o-",
+            label=algo.upper(),
+        )
     if behaviour_score is not None:
         ax.axhline(behaviour_score, color="grey", ls="--", label="behaviour (data)")
     ax.set_xlabel("epoch")
@@ -123,29 +138,51 @@ def main(argv=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     dataset = make_demo_dataset(out / f"halfcheetah-demo-{args.size}.hdf5", args.size, args.seed)
-    wm_cfg = compose([f"world_model.num_members={args.members}",
-                      f"world_model.num_elites={max(1, int(args.members / 7 * 5))}",
-                      "world_model.max_seconds=150"]).world_model
+    wm_cfg = compose(
+        [
+            f"world_model.num_members={args.members}",
+            f"world_model.num_elites={max(1, int(args.members / 7 * 5))}",
+            "world_model.max_seconds=150",
+        ]
+    ).world_model
     model, report = make_world_model(wm_cfg, dataset, out, seed=args.seed)
-    print(f"[demo] world model: {args.members} members, holdout MSE (elites) "
-          f"{report.get('holdout_mse_elites', float('nan')):.4f}, {report.get('epochs')} epochs")
+    print(
+        f"[demo] world model: {args.members} members, holdout MSE (elites) "
+        f"{report.get('holdout_mse_elites', float('nan')):.4f}, {report.get('epochs')} epochs"
+    )
     summaries = {algo: run_algo(algo, args, dataset, model, out) for algo in ("maple", "mopo")}
     behaviour = dataset.stats.return_mean
     behaviour_score = safe_normalized_score(behaviour, ENV_ID)
     plot(summaries, behaviour_score, out / "learning_curves.png")
     rows = [("behaviour data", behaviour, behaviour_score, behaviour, behaviour_score, "-", "-")]
-    rows += [(a.upper(), s["last_return"], s["last_normalized_score"], s["best_return"],
-              s["best_normalized_score"], s["H"], s["lambda"]) for a, s in summaries.items()]
-    print(f"\n{ENV_ID}: {len(dataset)} transitions ({dataset.metadata.get('behavior_policy')}), "
-          f"{args.epochs} epochs x {args.steps} steps, {args.eval_episodes} eval episodes")
+    rows += [
+        (
+            a.upper(),
+            s["last_return"],
+            s["last_normalized_score"],
+            s["best_return"],
+            s["best_normalized_score"],
+            s["H"],
+            s["lambda"],
+        )
+        for a, s in summaries.items()
+    ]
+    print(
+        f"\n{ENV_ID}: {len(dataset)} transitions ({dataset.metadata.get('behavior_policy')}), "
+        f"{args.epochs} epochs x {args.steps} steps, {args.eval_episodes} eval episodes"
+    )
     print("| algo | last return | last score | best return | best score | H | lambda |")
     print("|---|---|---|---|---|---|---|")
     for name, lr, ls, br, bs, h, lam in rows:
         print(f"| {name} | {lr:.1f} | {ls:.2f} | {br:.1f} | {bs:.2f} | {h} | {lam} |")
     total = time.perf_counter() - t0
     print(f"\nlearning curves: {out / 'learning_curves.png'}; total {total:.0f} s")
-    result = {"summaries": summaries, "behaviour_return": behaviour, "seconds": total,
-              "world_model": {k: v for k, v in report.items() if k != "history"}}
+    result = {
+        "summaries": summaries,
+        "behaviour_return": behaviour,
+        "seconds": total,
+        "world_model": {k: v for k, v in report.items() if k != "history"},
+    }
     (out / "demo_summary.json").write_text(json.dumps(result, indent=1, default=str))
     return result
 

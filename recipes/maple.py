@@ -44,17 +44,27 @@ def main(cfg: DictConfig) -> dict:
     world_model_file = out / "world_model.pt"
     if not cfg.world_model.get("path") and cfg.get("resume") and world_model_file.exists():
         cfg.world_model.path = str(world_model_file)  # a resumed run reuses its own model
-    model, report = make_world_model(cfg.world_model, dataset, out, seed=int(cfg.seed),
-                                     logger=logger, device=cfg.device,
-                                     progress=bool(cfg.progress))
+    model, report = make_world_model(
+        cfg.world_model,
+        dataset,
+        out,
+        seed=int(cfg.seed),
+        logger=logger,
+        device=cfg.device,
+        progress=bool(cfg.progress),
+    )
     world_model_seconds = time.perf_counter() - t0
     trainer = make_trainer(cfg, dataset, model, env_id, str(out), logger=logger)
     summary = trainer.train()
     summary.update(
-        algo=cfg.algo.name, env_id=env_id, dataset=str(dataset.path),
+        algo=cfg.algo.name,
+        env_id=env_id,
+        dataset=str(dataset.path),
         behavior_return=dataset.stats.return_mean,
-        world_model={k: report[k] for k in ("holdout_mse_elites", "epochs", "seconds", "path")
-                     if k in report} or {"path": cfg.world_model.path},
+        world_model={
+            k: report[k] for k in ("holdout_mse_elites", "epochs", "seconds", "path") if k in report
+        }
+        or {"path": cfg.world_model.path},
     )
     summary["seconds"]["world_model"] = world_model_seconds
     summary["seconds"]["total"] = time.perf_counter() - t0

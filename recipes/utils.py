@@ -33,8 +33,16 @@ from torchrl_maple.trainers import (  # noqa: E402
     UncertaintyPenalty,
 )
 
-__all__ = ["apply_preset", "make_dataset", "make_world_model", "make_trainer", "resolve_env_id",
-           "resolve_algo", "make_logger", "action_bounds"]
+__all__ = [
+    "apply_preset",
+    "make_dataset",
+    "make_world_model",
+    "make_trainer",
+    "resolve_env_id",
+    "resolve_algo",
+    "make_logger",
+    "action_bounds",
+]
 log = logging.getLogger(__name__)
 QUALITIES = ("medium-expert", "medium-replay", "random", "medium", "expert")
 
@@ -59,16 +67,22 @@ def resolve_env_id(cfg: DictConfig, dataset: OfflineDataset) -> str:
     """``cfg.env_id``, else the dataset's metadata, else a clear error."""
     env_id = cfg.get("env_id") or dataset.env_id or cfg.dataset.get("env_id")
     if env_id is None:
-        raise ValueError(f"the dataset {dataset.path} has no env_id in its metadata: pass "
-                         "env_id=HalfCheetah-v5 (a gymnasium id)")
+        raise ValueError(
+            f"the dataset {dataset.path} has no env_id in its metadata: pass "
+            "env_id=HalfCheetah-v5 (a gymnasium id)"
+        )
     return resolve_gym_id(str(env_id))
 
 
 def dataset_quality(dataset: OfflineDataset) -> str | None:
     """``random`` / ``medium`` / ... from the metadata or the file name, if it says."""
     meta = dataset.metadata
-    for text in (meta.get("quality"), meta.get("behavior_policy"), meta.get("name"),
-                 os.path.basename(str(dataset.path or ""))):
+    for text in (
+        meta.get("quality"),
+        meta.get("behavior_policy"),
+        meta.get("name"),
+        os.path.basename(str(dataset.path or "")),
+    ):
         for quality in QUALITIES:
             if text and quality in str(text).lower().replace("_", "-"):
                 return quality
@@ -84,8 +98,9 @@ def resolve_algo(algo: DictConfig, env_id: str, dataset: OfflineDataset) -> Dict
     table = algo.get("per_task") or {}
     horizon, coef = table.get(family, {}).get(quality, algo.get("default_task", [5, 1.0]))
     if family not in table or quality not in table[family]:
-        log.warning("no MOPO setting for %s/%s: using H=%s, lambda=%s", family, quality,
-                    horizon, coef)
+        log.warning(
+            "no MOPO setting for %s/%s: using H=%s, lambda=%s", family, quality, horizon, coef
+        )
     algo.horizon = algo.horizon if algo.horizon is not None else int(horizon)
     algo.penalty_coef = algo.penalty_coef if algo.penalty_coef is not None else float(coef)
     return algo
@@ -102,29 +117,56 @@ def action_bounds(env_id: str) -> tuple[float, float]:
     return float(low.min()), float(high.max())
 
 
-def make_loss(algo: DictConfig, trainer: DictConfig, obs_dim: int, act_dim: int,
-              bounds: tuple[float, float]) -> SequenceSACLoss:
+def make_loss(
+    algo: DictConfig, trainer: DictConfig, obs_dim: int, act_dim: int, bounds: tuple[float, float]
+) -> SequenceSACLoss:
     ctx = algo.context_dim if algo.context else None
-    actor = make_actor(obs_dim, act_dim, context_dim=ctx, hidden=list(algo.actor_hidden),
-                       action_low=bounds[0], action_high=bounds[1])
+    actor = make_actor(
+        obs_dim,
+        act_dim,
+        context_dim=ctx,
+        hidden=list(algo.actor_hidden),
+        action_low=bounds[0],
+        action_high=bounds[1],
+    )
     critic = make_critic(obs_dim, act_dim, context_dim=ctx, hidden=list(algo.critic_hidden))
     extractors = ()
     if algo.context:
         extractors = (
             ContextExtractor(obs_dim, act_dim, hidden_size=algo.hidden_size, context_dim=ctx),
-            ContextExtractor(obs_dim, act_dim, hidden_size=algo.hidden_size, context_dim=ctx,
-                             hidden_key="value_hidden", context_key="value_context"),
+            ContextExtractor(
+                obs_dim,
+                act_dim,
+                hidden_size=algo.hidden_size,
+                context_dim=ctx,
+                hidden_key="value_hidden",
+                context_key="value_context",
+            ),
         )
-    return SequenceSACLoss(actor, critic, *extractors, action_dim=act_dim, gamma=trainer.gamma,
-                           alpha_init=trainer.alpha_init, target_entropy=trainer.target_entropy)
+    return SequenceSACLoss(
+        actor,
+        critic,
+        *extractors,
+        action_dim=act_dim,
+        gamma=trainer.gamma,
+        alpha_init=trainer.alpha_init,
+        target_entropy=trainer.target_entropy,
+    )
 
 
 def make_model_env(algo: DictConfig, model, dataset: OfflineDataset, bounds, device="cpu"):
     """The model env computes the raw penalty; :class:`UncertaintyPenalty` applies lambda."""
-    return EnsembleModelEnv(model, stats=dataset.stats, termination="none", penalty_coef=0.0,
-                            penalty_clip=None, penalty_over=algo.penalty_over,
-                            member_choice=algo.member_choice, action_bounds=bounds,
-                            device=device)
+    return EnsembleModelEnv(
+        model,
+        stats=dataset.stats,
+        termination="none",
+        penalty_coef=0.0,
+        penalty_clip=None,
+        penalty_over=algo.penalty_over,
+        member_choice=algo.member_choice,
+        action_bounds=bounds,
+        device=device,
+    )
 
 
 def make_logger(cfg: DictConfig, out_dir: str, name: str):
@@ -132,38 +174,66 @@ def make_logger(cfg: DictConfig, out_dir: str, name: str):
 
     kwargs = {}
     if cfg.type == "wandb":
-        kwargs = {"wandb_kwargs": {"project": cfg.get("project", "torchrl_maple"),
-                                   "offline": os.environ.get("WANDB_MODE") != "online"}}
-    return get_logger(cfg.type, logger_name=os.path.join(out_dir, "logs"),
-                      experiment_name=name, **kwargs)
+        kwargs = {
+            "wandb_kwargs": {
+                "project": cfg.get("project", "torchrl_maple"),
+                "offline": os.environ.get("WANDB_MODE") != "online",
+            }
+        }
+    return get_logger(
+        cfg.type, logger_name=os.path.join(out_dir, "logs"), experiment_name=name, **kwargs
+    )
 
 
-def make_trainer(cfg: DictConfig, dataset: OfflineDataset, model, env_id: str, out_dir: str,
-                 *, logger=None) -> MapleTrainer:
+def make_trainer(
+    cfg: DictConfig, dataset: OfflineDataset, model, env_id: str, out_dir: str, *, logger=None
+) -> MapleTrainer:
     """The trainer of ``cfg.algo`` with the standard hooks, wired from the config groups."""
     algo, tcfg = resolve_algo(cfg.algo, env_id, dataset), cfg.trainer
     bounds = action_bounds(env_id)
     torch.manual_seed(int(cfg.seed))
     loss = make_loss(algo, tcfg, dataset.observation_dim, dataset.action_dim, bounds)
     config = MapleConfig(
-        horizon=int(algo.horizon), rollout_batch_size=tcfg.rollout_batch_size,
-        model_pool_size=tcfg.model_pool_size, batch_size=tcfg.batch_size,
-        real_ratio=tcfg.real_ratio, lr=tcfg.lr, gamma=tcfg.gamma, tau=tcfg.tau,
-        alpha_init=tcfg.alpha_init, target_entropy=tcfg.target_entropy,
-        steps_per_epoch=tcfg.steps_per_epoch, epochs=tcfg.epochs, seed=int(cfg.seed),
+        horizon=int(algo.horizon),
+        rollout_batch_size=tcfg.rollout_batch_size,
+        model_pool_size=tcfg.model_pool_size,
+        batch_size=tcfg.batch_size,
+        real_ratio=tcfg.real_ratio,
+        lr=tcfg.lr,
+        gamma=tcfg.gamma,
+        tau=tcfg.tau,
+        alpha_init=tcfg.alpha_init,
+        target_entropy=tcfg.target_entropy,
+        steps_per_epoch=tcfg.steps_per_epoch,
+        epochs=tcfg.epochs,
+        seed=int(cfg.seed),
     )
     env = make_model_env(algo, model, dataset, bounds, cfg.get("device", "cpu"))
     hooks = [
         UncertaintyPenalty(algo.penalty_coef, algo.penalty_clip),
         TerminationRule(algo.termination or env_id),
         HiddenStateRefresh(tcfg.refresh_every),
-        Evaluation(env_id, episodes=tcfg.eval_episodes, every=tcfg.eval_every,
-                   max_steps=tcfg.eval_max_steps),
-        Checkpointing(cfg.get("checkpoint_dir") or os.path.join(out_dir, "checkpoints"),
-                      every=tcfg.checkpoint_every, resume=bool(cfg.get("resume", False)),
-                      config=OmegaConf.to_container(cfg, resolve=True)),
+        Evaluation(
+            env_id,
+            episodes=tcfg.eval_episodes,
+            every=tcfg.eval_every,
+            max_steps=tcfg.eval_max_steps,
+        ),
+        Checkpointing(
+            cfg.get("checkpoint_dir") or os.path.join(out_dir, "checkpoints"),
+            every=tcfg.checkpoint_every,
+            resume=bool(cfg.get("resume", False)),
+            config=OmegaConf.to_container(cfg, resolve=True),
+        ),
     ]
     if logger is not None:
         hooks.append(LogMetrics(logger))
-    return MapleTrainer(dataset, env, loss, config, hooks=hooks, output_dir=out_dir,
-                        progress=bool(cfg.get("progress", True)))
+    return MapleTrainer(
+        dataset,
+        env,
+        loss,
+        config,
+        hooks=hooks,
+        output_dir=out_dir,
+        progress=bool(cfg.get("progress", True)),
+    )

@@ -28,8 +28,15 @@ def _step_contexts(phi, obs, prev, h0, is_init):
     """Single-step rollout of ``phi`` over [B, T], carrying the hidden state step to step."""
     hidden, out = h0, []
     for t in range(obs.shape[1]):
-        td = TensorDict({"observation": obs[:, t], "prev_action": prev[:, t],
-                         phi.hidden_key: hidden, "is_init": is_init[:, t]}, [obs.shape[0]])
+        td = TensorDict(
+            {
+                "observation": obs[:, t],
+                "prev_action": prev[:, t],
+                phi.hidden_key: hidden,
+                "is_init": is_init[:, t],
+            },
+            [obs.shape[0]],
+        )
         phi(td)
         out.append(td[phi.context_key])
         hidden = td["next", phi.hidden_key]
@@ -63,8 +70,14 @@ def test_actor_reads_context_and_mopo_actor_does_not():
 def test_critic_keys_and_shape():
     q = make_critic(DO, DA, context_dim=4)
     assert list(q.in_keys) == ["value_context", "observation", "action"]
-    td = TensorDict({"value_context": torch.zeros(3, 7, 4), "observation": torch.zeros(3, 7, DO),
-                     "action": torch.zeros(3, 7, DA)}, [3, 7])
+    td = TensorDict(
+        {
+            "value_context": torch.zeros(3, 7, 4),
+            "observation": torch.zeros(3, 7, DO),
+            "action": torch.zeros(3, 7, DA),
+        },
+        [3, 7],
+    )
     assert q(td)["state_action_value"].shape == (3, 7, 1)
     assert list(make_critic(DO, DA, context_dim=None).in_keys) == ["observation", "action"]
 
@@ -86,10 +99,17 @@ def test_single_step_equals_recurrent_from_stored_hidden():
     h0 = torch.randn(b, 1, 16)  # a stored, non-zero start state
     no_init = torch.zeros(b, t + 1, 1, dtype=torch.bool)
     ref, _ = _step_contexts(phi, obs, prev, h0, no_init)
-    steps = TensorDict({"observation": obs[:, :t], "prev_action": prev[:, :t],
-                        "action": act[:, :t], ("next", "observation"): obs[:, 1:],
-                        "valid": torch.ones(b, t, dtype=torch.bool),
-                        "policy_hidden": h0.unsqueeze(1).expand(b, t, 1, 16)}, [b, t])
+    steps = TensorDict(
+        {
+            "observation": obs[:, :t],
+            "prev_action": prev[:, :t],
+            "action": act[:, :t],
+            ("next", "observation"): obs[:, 1:],
+            "valid": torch.ones(b, t, dtype=torch.bool),
+            "policy_hidden": h0.unsqueeze(1).expand(b, t, 1, 16),
+        },
+        [b, t],
+    )
     z, z_next = sequence_contexts(phi, steps)
     torch.testing.assert_close(z, ref[:, :t])
     torch.testing.assert_close(z_next, ref[:, 1:])  # shift by one, plus one more GRU step
@@ -107,14 +127,17 @@ def test_is_init_mid_sequence_resets():
     # recurrent mode: the stored state is read at each reset, so it is zero there
     hidden = h0.unsqueeze(1).expand(b, t, 1, 16).clone()
     hidden[:, cut] = 0.0
-    td = TensorDict({"observation": obs, "prev_action": prev, "policy_hidden": hidden,
-                     "is_init": is_init}, [b, t])
+    td = TensorDict(
+        {"observation": obs, "prev_action": prev, "policy_hidden": hidden, "is_init": is_init},
+        [b, t],
+    )
     with set_recurrent_mode(True):
         z = phi(td)["context"]
     torch.testing.assert_close(z, ref)
     # after the reset the contexts equal a fresh rollout of the second part from zero
-    fresh, _ = _step_contexts(phi, obs[:, cut:], prev[:, cut:], torch.zeros(b, 1, 16),
-                              is_init[:, cut:])
+    fresh, _ = _step_contexts(
+        phi, obs[:, cut:], prev[:, cut:], torch.zeros(b, 1, 16), is_init[:, cut:]
+    )
     torch.testing.assert_close(ref[:, cut:], fresh)
     no_reset, _ = _step_contexts(phi, obs, prev, h0, torch.zeros_like(is_init))
     assert not torch.allclose(no_reset[:, cut:], ref[:, cut:])

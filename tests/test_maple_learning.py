@@ -44,27 +44,63 @@ def test_maple_beats_behaviour_and_initial_policy():
     register_termination("invertedpendulum", inverted_pendulum_termination, overwrite=True)
     dataset = collect_dataset("InvertedPendulum-v5", 5000, seed=0, progress=False)
     behaviour = dataset.stats.return_mean
-    model, _ = train_world_model(dataset, num_members=7, num_elites=5, hidden=64, layers=3,
-                                 max_epochs=30, progress=False, seed=0)
-    env = EnsembleModelEnv(model, stats=dataset.stats, termination="invertedpendulum",
-                           penalty_coef=0.0, penalty_clip=None, action_bounds=(-3.0, 3.0))
+    model, _ = train_world_model(
+        dataset,
+        num_members=7,
+        num_elites=5,
+        hidden=64,
+        layers=3,
+        max_epochs=30,
+        progress=False,
+        seed=0,
+    )
+    env = EnsembleModelEnv(
+        model,
+        stats=dataset.stats,
+        termination="invertedpendulum",
+        penalty_coef=0.0,
+        penalty_clip=None,
+        action_bounds=(-3.0, 3.0),
+    )
     torch.manual_seed(0)
     phi_p = ContextExtractor(4, 1, hidden_size=32, context_dim=8)
-    phi_v = ContextExtractor(4, 1, hidden_size=32, context_dim=8, hidden_key="value_hidden",
-                             context_key="value_context")
+    phi_v = ContextExtractor(
+        4, 1, hidden_size=32, context_dim=8, hidden_key="value_hidden", context_key="value_context"
+    )
     loss = SequenceSACLoss(
         make_actor(4, 1, context_dim=8, hidden=(64, 64), action_low=-3.0, action_high=3.0),
-        make_critic(4, 1, context_dim=8, hidden=(64, 64)), phi_p, phi_v, action_dim=1,
+        make_critic(4, 1, context_dim=8, hidden=(64, 64)),
+        phi_p,
+        phi_v,
+        action_dim=1,
     )
-    config = MapleConfig(horizon=10, rollout_batch_size=1000, model_pool_size=5000,
-                         batch_size=32, steps_per_epoch=200, epochs=8)
+    config = MapleConfig(
+        horizon=10,
+        rollout_batch_size=1000,
+        model_pool_size=5000,
+        batch_size=32,
+        steps_per_epoch=200,
+        epochs=8,
+    )
     trainer = MapleTrainer(
-        dataset, env, loss, config, progress=False,
-        hooks=[UncertaintyPenalty(0.25, 40.0), HiddenStateRefresh(4),
-               Evaluation("InvertedPendulum-v5", episodes=5, every=8)],
+        dataset,
+        env,
+        loss,
+        config,
+        progress=False,
+        hooks=[
+            UncertaintyPenalty(0.25, 40.0),
+            HiddenStateRefresh(4),
+            Evaluation("InvertedPendulum-v5", episodes=5, every=8),
+        ],
     )
-    initial = evaluate_policy(trainer.policy, "InvertedPendulum-v5", episodes=5, seed=10_000,
-                              hidden_shapes=trainer.policy_hidden_shapes)["return"]
+    initial = evaluate_policy(
+        trainer.policy,
+        "InvertedPendulum-v5",
+        episodes=5,
+        seed=10_000,
+        hidden_shapes=trainer.policy_hidden_shapes,
+    )["return"]
     summary = trainer.train()
     final = summary["last_return"]
     assert summary["epochs"] == 8

@@ -42,8 +42,9 @@ def _one_thread():
 @pytest.fixture(scope="module")
 def pendulum():
     dataset = collect_dataset("Pendulum-v1", 600, seed=0, progress=False)
-    model, _ = train_world_model(dataset, num_members=3, num_elites=2, hidden=16, layers=2,
-                                 max_epochs=2, progress=False)
+    model, _ = train_world_model(
+        dataset, num_members=3, num_elites=2, hidden=16, layers=2, max_epochs=2, progress=False
+    )
     return dataset, model
 
 
@@ -51,20 +52,45 @@ def _trainer(pendulum, *, recurrent=True, hooks=(), seed=0, real_ratio=0.25, epo
     dataset, model = pendulum
     env = None
     if real_ratio < 1.0:
-        env = EnsembleModelEnv(model, stats=dataset.stats, termination="none",
-                               penalty_coef=0.0, penalty_clip=None, action_bounds=(-2.0, 2.0))
+        env = EnsembleModelEnv(
+            model,
+            stats=dataset.stats,
+            termination="none",
+            penalty_coef=0.0,
+            penalty_clip=None,
+            action_bounds=(-2.0, 2.0),
+        )
     torch.manual_seed(seed)
     ctx = 4 if recurrent else None
     extractors = ()
     if recurrent:
-        extractors = (ContextExtractor(3, 1, hidden_size=HID, context_dim=4),
-                      ContextExtractor(3, 1, hidden_size=HID, context_dim=4,
-                                       hidden_key="value_hidden", context_key="value_context"))
+        extractors = (
+            ContextExtractor(3, 1, hidden_size=HID, context_dim=4),
+            ContextExtractor(
+                3,
+                1,
+                hidden_size=HID,
+                context_dim=4,
+                hidden_key="value_hidden",
+                context_key="value_context",
+            ),
+        )
     loss = SequenceSACLoss(
         make_actor(3, 1, context_dim=ctx, hidden=(32,), action_low=-2.0, action_high=2.0),
-        make_critic(3, 1, context_dim=ctx, hidden=(32,)), *extractors, action_dim=1)
-    config = MapleConfig(horizon=4, rollout_batch_size=40, model_pool_size=100, batch_size=8,
-                         real_ratio=real_ratio, steps_per_epoch=3, epochs=epochs, seed=seed)
+        make_critic(3, 1, context_dim=ctx, hidden=(32,)),
+        *extractors,
+        action_dim=1,
+    )
+    config = MapleConfig(
+        horizon=4,
+        rollout_batch_size=40,
+        model_pool_size=100,
+        batch_size=8,
+        real_ratio=real_ratio,
+        steps_per_epoch=3,
+        epochs=epochs,
+        seed=seed,
+    )
     return MapleTrainer(dataset, env, loss, config, hooks=hooks, progress=False, **kw)
 
 
@@ -77,10 +103,16 @@ def test_offline_hidden_states_match_a_single_step_pass(pendulum):
     for i in range(400):  # two Pendulum episodes of 200 steps
         if data["step_count"][i] == 0:
             h = torch.zeros(1, 1, HID)
-        torch.testing.assert_close(hidden[i:i + 1], h, atol=1e-5, rtol=1e-5)
-        td = TensorDict({"observation": data["observation"][i:i + 1],
-                         "prev_action": data["prev_action"][i:i + 1], "policy_hidden": h,
-                         "is_init": torch.zeros(1, 1, dtype=torch.bool)}, [1])
+        torch.testing.assert_close(hidden[i : i + 1], h, atol=1e-5, rtol=1e-5)
+        td = TensorDict(
+            {
+                "observation": data["observation"][i : i + 1],
+                "prev_action": data["prev_action"][i : i + 1],
+                "policy_hidden": h,
+                "is_init": torch.zeros(1, 1, dtype=torch.bool),
+            },
+            [1],
+        )
         h = phi(td)["next", "policy_hidden"]
 
 
@@ -103,10 +135,17 @@ def test_batches_mix_real_and_model_segments(pendulum):
 
 def test_penalty_hook_matches_hand_computation():
     hook = UncertaintyPenalty(coef=0.5, clip=3.0)
-    rollout = TensorDict({"valid": torch.tensor([[True, False]]),
-                          "next": {"raw_reward": torch.tensor([[[1.0], [2.0]]]),
-                                   "penalty": torch.tensor([[[5.0], [1.0]]]),
-                                   "reward": torch.zeros(1, 2, 1)}}, [1, 2])
+    rollout = TensorDict(
+        {
+            "valid": torch.tensor([[True, False]]),
+            "next": {
+                "raw_reward": torch.tensor([[[1.0], [2.0]]]),
+                "penalty": torch.tensor([[[5.0], [1.0]]]),
+                "reward": torch.zeros(1, 2, 1),
+            },
+        },
+        [1, 2],
+    )
     out = hook.post_rollout(None, rollout)
     torch.testing.assert_close(out["next", "reward"], torch.tensor([[[1.0 - 1.5], [2.0 - 0.5]]]))
     metrics = {}
@@ -131,8 +170,11 @@ def test_hooks_compose_order_and_removal(pendulum):
 
     rule = TerminationRule(lambda o, a, n: n[..., 0] > 10.0, clip_bounds=(-5.0, 5.0))
     trainer = _trainer(pendulum, hooks=[UncertaintyPenalty(), rule, Spy()], epochs=2)
-    assert [type(h).__name__ for h in trainer.hooks] == ["Spy", "TerminationRule",
-                                                         "UncertaintyPenalty"]
+    assert [type(h).__name__ for h in trainer.hooks] == [
+        "Spy",
+        "TerminationRule",
+        "UncertaintyPenalty",
+    ]
     trainer.remove_hook(UncertaintyPenalty)
     summary = trainer.train()
     assert calls == [("pre", 0), ("rollout", 40), ("pre", 1), ("rollout", 40)]
@@ -179,8 +221,12 @@ def test_killed_run_resumes_from_its_last_checkpoint(pendulum, tmp_path):
                 raise KeyboardInterrupt
 
     ckpt = str(tmp_path / "ckpt")
-    first = _trainer(pendulum, epochs=4, output_dir=str(tmp_path),
-                     hooks=[Checkpointing(ckpt, every=1, keep_all=True), Kill()])
+    first = _trainer(
+        pendulum,
+        epochs=4,
+        output_dir=str(tmp_path),
+        hooks=[Checkpointing(ckpt, every=1, keep_all=True), Kill()],
+    )
     with pytest.raises(KeyboardInterrupt):
         first.train()
     saved = torch.load(os.path.join(ckpt, "checkpoint_0002.pt"), weights_only=False)
@@ -196,9 +242,18 @@ def test_killed_run_resumes_from_its_last_checkpoint(pendulum, tmp_path):
                 seen["state"] = _same(trainer.loss.state_dict(), saved["loss"])
 
     logger = CSVLogger("run", log_dir=str(tmp_path / "logs"))
-    second = _trainer(pendulum, epochs=4, seed=7, output_dir=str(tmp_path),
-                      hooks=[Checkpointing(ckpt, every=1, resume=True), Check(),
-                             HiddenStateRefresh(4), LogMetrics(logger)])
+    second = _trainer(
+        pendulum,
+        epochs=4,
+        seed=7,
+        output_dir=str(tmp_path),
+        hooks=[
+            Checkpointing(ckpt, every=1, resume=True),
+            Check(),
+            HiddenStateRefresh(4),
+            LogMetrics(logger),
+        ],
+    )
     summary = second.train()
     assert seen == {"epoch": 2, "state": True}
     assert summary["epochs"] == 4

@@ -13,8 +13,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run(*overrides: str, check: bool = True) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, str(ROOT / "recipes" / "maple.py"), "preset=smoke", "progress=false",
-           *overrides]
+    cmd = [
+        sys.executable,
+        str(ROOT / "recipes" / "maple.py"),
+        "preset=smoke",
+        "progress=false",
+        *overrides,
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
     if check and proc.returncode != 0:
         raise AssertionError(proc.stderr[-3000:])
@@ -51,8 +56,12 @@ def test_resume_continues_a_run(halfcheetah_5k, tmp_path):
 
 
 def test_bad_inputs_fail_clearly(tmp_path):
-    proc = _run(f"dataset.path={tmp_path / 'missing.hdf5'}", "dataset.generate_env=null",
-                f"hydra.run.dir={tmp_path}", check=False)
+    proc = _run(
+        f"dataset.path={tmp_path / 'missing.hdf5'}",
+        "dataset.generate_env=null",
+        f"hydra.run.dir={tmp_path}",
+        check=False,
+    )
     assert proc.returncode != 0 and "missing.hdf5" in proc.stderr
     proc = _run("preset=nope", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "unknown preset" in proc.stderr

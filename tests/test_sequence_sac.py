@@ -25,15 +25,29 @@ def _one_thread():
 def _loss(recurrent=True, gamma=0.9):
     torch.manual_seed(0)
     if not recurrent:
-        return SequenceSACLoss(make_actor(DO, DA, context_dim=None, hidden=(32, 32)),
-                               make_critic(DO, DA, context_dim=None, hidden=(32, 32)),
-                               action_dim=DA, gamma=gamma)
+        return SequenceSACLoss(
+            make_actor(DO, DA, context_dim=None, hidden=(32, 32)),
+            make_critic(DO, DA, context_dim=None, hidden=(32, 32)),
+            action_dim=DA,
+            gamma=gamma,
+        )
     pc = ContextExtractor(DO, DA, hidden_size=HID, context_dim=CTX)
-    vc = ContextExtractor(DO, DA, hidden_size=HID, context_dim=CTX, hidden_key="value_hidden",
-                          context_key="value_context")
-    return SequenceSACLoss(make_actor(DO, DA, context_dim=CTX, hidden=(32, 32)),
-                           make_critic(DO, DA, context_dim=CTX, hidden=(32, 32)), pc, vc,
-                           action_dim=DA, gamma=gamma)
+    vc = ContextExtractor(
+        DO,
+        DA,
+        hidden_size=HID,
+        context_dim=CTX,
+        hidden_key="value_hidden",
+        context_key="value_context",
+    )
+    return SequenceSACLoss(
+        make_actor(DO, DA, context_dim=CTX, hidden=(32, 32)),
+        make_critic(DO, DA, context_dim=CTX, hidden=(32, 32)),
+        pc,
+        vc,
+        action_dim=DA,
+        gamma=gamma,
+    )
 
 
 def _segments(b=6, t=5, lengths=None, seed=0):
@@ -44,16 +58,23 @@ def _segments(b=6, t=5, lengths=None, seed=0):
     prev = torch.cat([torch.zeros(b, 1, DA), act[:, :-1]], 1)
     lengths = torch.full((b,), t) if lengths is None else torch.as_tensor(lengths)
     valid = torch.arange(t).unsqueeze(0) < lengths.unsqueeze(1)
-    steps = TensorDict({
-        "observation": obs[:, :t].clone(), "action": act[:, :t].clone(),
-        "prev_action": prev[:, :t].clone(),
-        "valid": valid,
-        "policy_hidden": torch.randn(b, 1, HID, generator=g).unsqueeze(1).expand(b, t, 1, HID),
-        "value_hidden": torch.randn(b, 1, HID, generator=g).unsqueeze(1).expand(b, t, 1, HID),
-        "next": {"observation": obs[:, 1:].clone(), "reward": torch.randn(b, t, 1, generator=g),
-                 "terminated": torch.zeros(b, t, 1, dtype=torch.bool),
-                 "done": torch.zeros(b, t, 1, dtype=torch.bool)},
-    }, [b, t])
+    steps = TensorDict(
+        {
+            "observation": obs[:, :t].clone(),
+            "action": act[:, :t].clone(),
+            "prev_action": prev[:, :t].clone(),
+            "valid": valid,
+            "policy_hidden": torch.randn(b, 1, HID, generator=g).unsqueeze(1).expand(b, t, 1, HID),
+            "value_hidden": torch.randn(b, 1, HID, generator=g).unsqueeze(1).expand(b, t, 1, HID),
+            "next": {
+                "observation": obs[:, 1:].clone(),
+                "reward": torch.randn(b, t, 1, generator=g),
+                "terminated": torch.zeros(b, t, 1, dtype=torch.bool),
+                "done": torch.zeros(b, t, 1, dtype=torch.bool),
+            },
+        },
+        [b, t],
+    )
     return steps
 
 
@@ -76,15 +97,20 @@ def _moved(loss, name):
         p.grad = None
     torch.manual_seed(1)
     loss(_segments())[name].backward()
-    return {g: any(p.grad is not None and p.grad.abs().sum() > 0 for p in ps)
-            for g, ps in _named_groups(loss).items()}
+    return {
+        g: any(p.grad is not None and p.grad.abs().sum() > 0 for p in ps)
+        for g, ps in _named_groups(loss).items()
+    }
 
 
-@pytest.mark.parametrize(("name", "owners"), [
-    ("loss_actor", {"actor_mlp", "policy_gru"}),
-    ("loss_qvalue", {"critic_mlp", "value_gru"}),
-    ("loss_alpha", {"alpha"}),
-])
+@pytest.mark.parametrize(
+    ("name", "owners"),
+    [
+        ("loss_actor", {"actor_mlp", "policy_gru"}),
+        ("loss_qvalue", {"critic_mlp", "value_gru"}),
+        ("loss_alpha", {"alpha"}),
+    ],
+)
 def test_each_loss_moves_only_its_own_parameters(name, owners):
     loss = _loss()
     moved = _moved(loss, name)
@@ -134,8 +160,9 @@ def test_last_valid_step_bootstraps_from_real_next_state():
     _, zv_next_full = sequence_contexts(loss.value_context, full)
     torch.testing.assert_close(critic_td["next", "context"][0, 2], z_next_full[0, 2])
     torch.testing.assert_close(critic_td["next", "value_context"][0, 2], zv_next_full[0, 2])
-    torch.testing.assert_close(critic_td["next", "observation"][0, 2],
-                               full["next", "observation"][0, 2])
+    torch.testing.assert_close(
+        critic_td["next", "observation"][0, 2], full["next", "observation"][0, 2]
+    )
 
 
 def test_td_target_matches_hand_computation():
@@ -153,8 +180,11 @@ def test_td_target_matches_hand_computation():
     from torchrl.objectives.sac import compute_rsample_log_prob
 
     nxt = critic_td["next"].copy()
-    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM), \
-            loss.sac.actor_network_params.to_module(loss.sac.actor_network):
+    with (
+        torch.no_grad(),
+        set_exploration_type(ExplorationType.RANDOM),
+        loss.sac.actor_network_params.to_module(loss.sac.actor_network),
+    ):
         a_next, logp = compute_rsample_log_prob(loss.sac.actor_network.get_dist(nxt))
     nxt["action"] = a_next
     qs = []
@@ -184,8 +214,9 @@ def test_one_step_changes_every_parameter_and_mopo_mode():
 
 def test_bad_inputs_raise():
     with pytest.raises(ValueError, match="both"):
-        SequenceSACLoss(make_actor(DO, DA), make_critic(DO, DA),
-                        ContextExtractor(DO, DA), None, action_dim=DA)
+        SequenceSACLoss(
+            make_actor(DO, DA), make_critic(DO, DA), ContextExtractor(DO, DA), None, action_dim=DA
+        )
     loss = _loss()
     with pytest.raises(ValueError, match=r"\[B, T\]"):
         loss(_segments()[:, 0])

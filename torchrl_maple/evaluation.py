@@ -71,8 +71,10 @@ def evaluate_policy(
         obs, _ = envs.reset(seed=[seed + i for i in range(episodes)])
         act_dim = envs.single_action_space.shape[0]
         limit = max_steps if max_steps is not None else _time_limit(envs)
-        state = TensorDict({key: torch.zeros(episodes, *shape)
-                            for key, shape in (hidden_shapes or {}).items()}, [episodes])
+        state = TensorDict(
+            {key: torch.zeros(episodes, *shape) for key, shape in (hidden_shapes or {}).items()},
+            [episodes],
+        )
         state[K.PREV_ACTION] = torch.zeros(episodes, act_dim)
         is_init = torch.ones(episodes, 1, dtype=torch.bool)
         alive = np.ones(episodes, bool)
@@ -98,9 +100,13 @@ def evaluate_policy(
     finally:
         envs.close()
     mean = float(returns.mean())
-    return {"returns": returns.tolist(), "lengths": lengths.tolist(), "return": mean,
-            "return_std": float(returns.std()),
-            "normalized_score": safe_normalized_score(mean, env_id)}
+    return {
+        "returns": returns.tolist(),
+        "lengths": lengths.tolist(),
+        "return": mean,
+        "return_std": float(returns.std()),
+        "normalized_score": safe_normalized_score(mean, env_id),
+    }
 
 
 def _time_limit(envs) -> int | None:

@@ -96,10 +96,15 @@ def make_actor(
         _check_dims(context_dim=context_dim)
         in_keys = [context_key, K.OBSERVATION]
         in_dim += context_dim
-    mlp = MLP(in_features=in_dim, out_features=2 * action_dim, num_cells=list(hidden),
-              activation_class=nn.ReLU)
-    net = TensorDictModule(_ActorNet(mlp, BoundedGaussianHead()), in_keys=in_keys,
-                           out_keys=["loc", "scale"])
+    mlp = MLP(
+        in_features=in_dim,
+        out_features=2 * action_dim,
+        num_cells=list(hidden),
+        activation_class=nn.ReLU,
+    )
+    net = TensorDictModule(
+        _ActorNet(mlp, BoundedGaussianHead()), in_keys=in_keys, out_keys=["loc", "scale"]
+    )
     low = torch.as_tensor(action_low, dtype=torch.float32).expand(action_dim).clone()
     high = torch.as_tensor(action_high, dtype=torch.float32).expand(action_dim).clone()
     if not bool((low < high).all()):

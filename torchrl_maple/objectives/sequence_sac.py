@@ -30,8 +30,13 @@ from torchrl_maple.modules.actor_critic import VALUE_CONTEXT
 from torchrl_maple.modules.context import ContextExtractor
 
 _SAC_KEYS = (
-    K.OBSERVATION, K.ACTION, K.VALID,
-    K.NEXT_OBSERVATION, K.NEXT_REWARD, K.NEXT_TERMINATED, K.NEXT_DONE,
+    K.OBSERVATION,
+    K.ACTION,
+    K.VALID,
+    K.NEXT_OBSERVATION,
+    K.NEXT_REWARD,
+    K.NEXT_TERMINATED,
+    K.NEXT_DONE,
 )
 
 
@@ -50,10 +55,12 @@ def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase) -> tup
     valid = steps[K.VALID].reshape(b, t)
     # [B, T + 1]: current inputs, the first padded one replaced by the real next input
     keep = valid[:, 1:].unsqueeze(-1)
-    obs_ext = torch.cat([obs[:, :1], torch.where(keep, obs[:, 1:], next_obs[:, :-1]),
-                         next_obs[:, -1:]], 1)
-    prev_ext = torch.cat([prev[:, :1], torch.where(keep, prev[:, 1:], action[:, :-1]),
-                          action[:, -1:]], 1)
+    obs_ext = torch.cat(
+        [obs[:, :1], torch.where(keep, obs[:, 1:], next_obs[:, :-1]), next_obs[:, -1:]], 1
+    )
+    prev_ext = torch.cat(
+        [prev[:, :1], torch.where(keep, prev[:, 1:], action[:, :-1]), action[:, -1:]], 1
+    )
     hidden = steps[extractor.hidden_key]
     if hidden.ndim == 4:
         hidden = hidden[:, 0]
@@ -64,7 +71,8 @@ def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase) -> tup
         )
     td = TensorDict(
         {
-            K.OBSERVATION: obs_ext, K.PREV_ACTION: prev_ext,
+            K.OBSERVATION: obs_ext,
+            K.PREV_ACTION: prev_ext,
             extractor.hidden_key: hidden.detach().unsqueeze(1).expand(b, t + 1, *hidden.shape[1:]),
             K.IS_INIT: torch.zeros(b, t + 1, 1, dtype=torch.bool, device=obs.device),
         },
@@ -120,16 +128,22 @@ class SequenceSACLoss(nn.Module):
         if (policy_context is None) != (value_context is None):
             raise ValueError("pass both policy_context and value_context (MAPLE) or neither (MOPO)")
         if value_context is not None and value_context.context_key != VALUE_CONTEXT:
-            raise ValueError(f"value_context must write {VALUE_CONTEXT!r}, "
-                             f"got {value_context.context_key!r}")
+            raise ValueError(
+                f"value_context must write {VALUE_CONTEXT!r}, got {value_context.context_key!r}"
+            )
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must be in [0, 1], got {gamma}")
         self.policy_context, self.value_context = policy_context, value_context
         self.sac = SACLoss(
-            actor, critic, num_qvalue_nets=2, loss_function=loss_function,
-            alpha_init=alpha_init, fixed_alpha=False,
+            actor,
+            critic,
+            num_qvalue_nets=2,
+            loss_function=loss_function,
+            alpha_init=alpha_init,
+            fixed_alpha=False,
             target_entropy=-float(action_dim) if target_entropy is None else target_entropy,
-            delay_qvalue=True, scalar_output_mode="exclude",
+            delay_qvalue=True,
+            scalar_output_mode="exclude",
         )
         self.sac.loss_mask_key = K.VALID
         _ = self.sac.target_entropy  # materialise the lazy buffer: state_dicts match from the start
@@ -187,8 +201,11 @@ class SequenceSACLoss(nn.Module):
             entropy = -(meta["log_prob"] * valid).sum() / n_valid
         return TensorDict(
             {
-                "loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_alpha": alpha_loss,
-                "alpha": self.sac._alpha.detach(), "entropy": entropy,
+                "loss_actor": loss_actor,
+                "loss_qvalue": loss_q,
+                "loss_alpha": alpha_loss,
+                "alpha": self.sac._alpha.detach(),
+                "entropy": entropy,
                 "valid_fraction": valid.float().mean(),
             },
             batch_size=[],

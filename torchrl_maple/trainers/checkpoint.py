@@ -45,9 +45,12 @@ def trainer_state(trainer, extra: dict | None = None) -> dict:
         "history": list(trainer.history),
         "phase_seconds": dict(trainer.phase_seconds),
         "config": asdict(trainer.config),
-        "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
-                "python": random.getstate(),
-                "env": gen.get_state() if gen is not None else None},
+        "rng": {
+            "torch": torch.get_rng_state(),
+            "numpy": np.random.get_state(),
+            "python": random.getstate(),
+            "env": gen.get_state() if gen is not None else None,
+        },
         **(extra or {}),
     }
 
@@ -61,16 +64,19 @@ def load_checkpoint(trainer, path: str) -> dict:
     """Restore a trainer from ``path`` (written by :func:`save_checkpoint`); returns the payload."""
     path = os.fspath(path)
     if not os.path.isfile(path):
-        raise FileNotFoundError(f"checkpoint {path!r} not found; pass a file written by "
-                                "CheckpointHook / save_checkpoint, or start without resume")
+        raise FileNotFoundError(
+            f"checkpoint {path!r} not found; pass a file written by "
+            "CheckpointHook / save_checkpoint, or start without resume"
+        )
     state = torch.load(path, map_location="cpu", weights_only=False)
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise ValueError(f"{path!r} is not a MAPLE trainer checkpoint (format {FORMAT!r})")
     try:
         trainer.loss.load_state_dict(state["loss"])
     except RuntimeError as err:
-        raise ValueError(f"checkpoint {path!r} does not fit these networks (other dims or "
-                         f"algo?): {err}") from None
+        raise ValueError(
+            f"checkpoint {path!r} does not fit these networks (other dims or algo?): {err}"
+        ) from None
     for name, opt in trainer.optimizers.items():
         opt.load_state_dict(state["optimizers"][name])
     trainer.epoch = int(state["epoch"])

@@ -122,18 +122,31 @@ class Evaluation:
 
     priority = 20
 
-    def __init__(self, env_id: str, *, episodes: int = 10, every: int = 1, seed: int = 10_000,
-                 max_steps: int | None = None):
+    def __init__(
+        self,
+        env_id: str,
+        *,
+        episodes: int = 10,
+        every: int = 1,
+        seed: int = 10_000,
+        max_steps: int | None = None,
+    ):
         if every < 1 or episodes < 1:
-            raise ValueError(f"evaluation needs every >= 1 and episodes >= 1, got {every}, "
-                             f"{episodes}")
+            raise ValueError(
+                f"evaluation needs every >= 1 and episodes >= 1, got {every}, {episodes}"
+            )
         self.env_id, self.episodes, self.every = env_id, episodes, every
         self.seed, self.max_steps = seed, max_steps
 
     def evaluate(self, trainer) -> dict:
-        return evaluate_policy(trainer.policy, self.env_id, episodes=self.episodes,
-                               seed=self.seed, hidden_shapes=trainer.policy_hidden_shapes,
-                               max_steps=self.max_steps)
+        return evaluate_policy(
+            trainer.policy,
+            self.env_id,
+            episodes=self.episodes,
+            seed=self.seed,
+            hidden_shapes=trainer.policy_hidden_shapes,
+            max_steps=self.max_steps,
+        )
 
     def post_epoch(self, trainer, metrics: dict) -> None:
         if trainer.epoch % self.every and trainer.epoch != trainer.config.epochs:
@@ -175,8 +188,15 @@ class Checkpointing:
 
     priority = 90
 
-    def __init__(self, directory: str, *, every: int = 10, keep_all: bool = False,
-                 resume: bool = False, config: dict | None = None):
+    def __init__(
+        self,
+        directory: str,
+        *,
+        every: int = 10,
+        keep_all: bool = False,
+        resume: bool = False,
+        config: dict | None = None,
+    ):
         if every < 1:
             raise ValueError(f"checkpoint every must be >= 1 epoch, got {every}")
         self.directory, self.every, self.keep_all = os.fspath(directory), every, keep_all

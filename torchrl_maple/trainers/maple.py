@@ -31,8 +31,14 @@ from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss
 
 STEP_KEYS = (
-    K.OBSERVATION, K.ACTION, K.PREV_ACTION, K.VALID,
-    K.NEXT_OBSERVATION, K.NEXT_REWARD, K.NEXT_TERMINATED, K.NEXT_DONE,
+    K.OBSERVATION,
+    K.ACTION,
+    K.PREV_ACTION,
+    K.VALID,
+    K.NEXT_OBSERVATION,
+    K.NEXT_REWARD,
+    K.NEXT_TERMINATED,
+    K.NEXT_DONE,
 )
 """The per-step keys kept in segments (offline and imagined)."""
 
@@ -62,8 +68,14 @@ class MapleConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "rollout_batch_size", "model_pool_size", "batch_size",
-                     "steps_per_epoch", "epochs"):
+        for name in (
+            "horizon",
+            "rollout_batch_size",
+            "model_pool_size",
+            "batch_size",
+            "steps_per_epoch",
+            "epochs",
+        ):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"MapleConfig.{name} must be a positive int, got {value!r}")
@@ -92,7 +104,7 @@ def offline_hidden_states(extractor, data: TensorDictBase, chunk_rows: int = 1_0
     per_chunk = max(1, chunk_rows // max_len)
     before = []
     for start in range(0, n_traj, per_chunk):
-        y, _ = gru(padded[start:start + per_chunk])  # [c, L, hidden]: the state after each step
+        y, _ = gru(padded[start : start + per_chunk])  # [c, L, hidden]: the state after each step
         before.append(torch.cat([torch.zeros_like(y[:, :1]), y[:, :-1]], 1))
     return torch.cat(before)[episode, rank].unsqueeze(1)
 
@@ -114,9 +126,17 @@ class MapleTrainer:
         progress: show a tqdm bar over epochs.
     """
 
-    def __init__(self, dataset: OfflineDataset, model_env, loss: SequenceSACLoss,
-                 config: MapleConfig | None = None, *, hooks: Iterable = (),
-                 output_dir: str | None = None, progress: bool = True):
+    def __init__(
+        self,
+        dataset: OfflineDataset,
+        model_env,
+        loss: SequenceSACLoss,
+        config: MapleConfig | None = None,
+        *,
+        hooks: Iterable = (),
+        output_dir: str | None = None,
+        progress: bool = True,
+    ):
         self.config = config or MapleConfig()
         cfg = self.config
         if model_env is None and cfg.real_ratio < 1.0:
@@ -129,8 +149,9 @@ class MapleTrainer:
         self.recurrent = loss.recurrent
         self.extractors = [loss.policy_context, loss.value_context] if self.recurrent else []
         self.hidden_keys = [e.hidden_key for e in self.extractors]
-        self.hidden = {e.hidden_key: torch.zeros(len(dataset), *e.hidden_shape)
-                       for e in self.extractors}
+        self.hidden = {
+            e.hidden_key: torch.zeros(len(dataset), *e.hidden_shape) for e in self.extractors
+        }
         self.segment_len = cfg.horizon if self.recurrent else 1
         self.n_real = int(round(cfg.batch_size * cfg.real_ratio))
         self.n_model = cfg.batch_size - self.n_real
@@ -140,14 +161,16 @@ class MapleTrainer:
         pool = cfg.model_pool_size * (1 if self.recurrent else cfg.horizon)
         self.model_pool = make_fifo_buffer(pool, max(self.n_model, 1))
         groups = loss.parameter_groups()
-        self.optimizers = {name: torch.optim.Adam(params, lr=cfg.lr)
-                           for name, params in groups.items()}
+        self.optimizers = {
+            name: torch.optim.Adam(params, lr=cfg.lr) for name, params in groups.items()
+        }
         self.target_updater = loss.make_target_updater(cfg.tau)
         actor = loss.sac.actor_network
         self.policy = TensorDictSequential(loss.policy_context, actor) if self.recurrent else actor
         self.policy_hidden_shapes = (
             {loss.policy_context.hidden_key: loss.policy_context.hidden_shape}
-            if self.recurrent else {}
+            if self.recurrent
+            else {}
         )
         self.hooks: list = []
         for hook in hooks:
@@ -156,8 +179,12 @@ class MapleTrainer:
         self.progress = progress
         self.epoch = 0
         self.history: list[dict] = []
-        self.phase_seconds = {"model_rollouts": 0.0, "sac_updates": 0.0, "evaluation": 0.0,
-                              "hidden_refresh": 0.0}
+        self.phase_seconds = {
+            "model_rollouts": 0.0,
+            "sac_updates": 0.0,
+            "evaluation": 0.0,
+            "hidden_refresh": 0.0,
+        }
 
     # ------------------------------------------------------------------ hooks
     def register_hook(self, hook) -> None:
@@ -214,8 +241,10 @@ class MapleTrainer:
         rollout = self._call("post_rollout", rollout)
         if self.recurrent:
             steps = rollout.select(*STEP_KEYS)
-            segments = TensorDict({"steps": steps, **{k: start[k] for k in self.hidden_keys}},
-                                  batch_size=[steps.shape[0]])
+            segments = TensorDict(
+                {"steps": steps, **{k: start[k] for k in self.hidden_keys}},
+                batch_size=[steps.shape[0]],
+            )
         else:
             flat = rollout.select(*STEP_KEYS)[rollout[K.VALID]]
             segments = TensorDict({"steps": flat.unsqueeze(1)}, batch_size=[flat.shape[0]])
@@ -258,8 +287,7 @@ class MapleTrainer:
         for _ in range(self.config.steps_per_epoch):
             out = self.update(self.sample_batch())
             totals = out if totals is None else totals + out
-        metrics = {f"train/{k}": v.item() / self.config.steps_per_epoch
-                   for k, v in totals.items()}
+        metrics = {f"train/{k}": v.item() / self.config.steps_per_epoch for k, v in totals.items()}
         metrics["train/q_value"] = self.loss.q_value(self.sample_batch()).item()
         self.phase_seconds["sac_updates"] += time.perf_counter() - t0
         return metrics
@@ -268,8 +296,13 @@ class MapleTrainer:
         """Run epochs ``self.epoch .. config.epochs``; returns the summary (also written)."""
         self._call("on_train_start")
         name = "maple" if self.recurrent else "mopo"
-        bar = tqdm(total=self.config.epochs, initial=self.epoch, desc=name, unit="epoch",
-                   disable=not self.progress)
+        bar = tqdm(
+            total=self.config.epochs,
+            initial=self.epoch,
+            desc=name,
+            unit="epoch",
+            disable=not self.progress,
+        )
         while self.epoch < self.config.epochs:
             self._call("pre_epoch")
             metrics = {"epoch": self.epoch + 1}
@@ -290,16 +323,26 @@ class MapleTrainer:
 
     # ------------------------------------------------------------------ results
     def summary(self) -> dict:
-        scores = [(m["epoch"], m.get("eval/normalized_score"), m.get("eval/return"))
-                  for m in self.history if "eval/return" in m]
-        out = {"epochs": self.epoch, "config": asdict(self.config),
-               "seconds": dict(self.phase_seconds)}
+        scores = [
+            (m["epoch"], m.get("eval/normalized_score"), m.get("eval/return"))
+            for m in self.history
+            if "eval/return" in m
+        ]
+        out = {
+            "epochs": self.epoch,
+            "config": asdict(self.config),
+            "seconds": dict(self.phase_seconds),
+        }
         if scores:
             best = max(scores, key=lambda s: s[2])
-            out.update(last_return=scores[-1][2], last_normalized_score=scores[-1][1],
-                       best_return=best[2], best_normalized_score=best[1], best_epoch=best[0],
-                       curve=[{"epoch": e, "return": r, "normalized_score": s}
-                              for e, s, r in scores])
+            out.update(
+                last_return=scores[-1][2],
+                last_normalized_score=scores[-1][1],
+                best_return=best[2],
+                best_normalized_score=best[1],
+                best_epoch=best[0],
+                curve=[{"epoch": e, "return": r, "normalized_score": s} for e, s, r in scores],
+            )
         return out
 
     def write_summary(self) -> dict:
@@ -314,7 +357,11 @@ class MapleTrainer:
 
 
 def _postfix(metrics: dict) -> dict:
-    names = {"eval/return": "ret", "eval/normalized_score": "score", "rollout/penalty": "pen",
-             "train/q_value": "Q", "train/alpha": "alpha"}
-    return {short: f"{metrics[k]:.3g}" for k, short in names.items()
-            if metrics.get(k) is not None}
+    names = {
+        "eval/return": "ret",
+        "eval/normalized_score": "score",
+        "rollout/penalty": "pen",
+        "train/q_value": "Q",
+        "train/alpha": "alpha",
+    }
+    return {short: f"{metrics[k]:.3g}" for k, short in names.items() if metrics.get(k) is not None}
