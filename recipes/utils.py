@@ -15,8 +15,11 @@ from omegaconf import DictConfig, OmegaConf
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from train_world_model import apply_preset as _merge_preset  # noqa: E402
-from train_world_model import make_dataset, make_world_model  # noqa: E402
+from train_world_model import (  # noqa: E402
+    apply_preset,  # noqa: E402
+    make_dataset,
+    make_world_model,
+)
 
 from torchrl_maple.data import OfflineDataset, env_family, resolve_gym_id  # noqa: E402
 from torchrl_maple.envs import EnsembleModelEnv  # noqa: E402
@@ -45,22 +48,6 @@ __all__ = [
 ]
 log = logging.getLogger(__name__)
 QUALITIES = ("medium-expert", "medium-replay", "random", "medium", "expert")
-
-
-def apply_preset(cfg: DictConfig, overrides: list[str] | None = None) -> DictConfig:
-    """Merge ``presets[preset]`` over ``cfg``, then re-apply the command line's ``key=value``
-    overrides (``overrides``: hydra's task overrides), so that the command line wins."""
-    merged = _merge_preset(cfg)
-    for item in overrides or ():
-        key = item.split("=", 1)[0].lstrip("+~")
-        if key == "preset" or key.startswith("hydra"):
-            continue
-        value = OmegaConf.select(cfg, key, default=None)
-        if value is not None and not isinstance(value, DictConfig):
-            OmegaConf.update(merged, key, value, merge=False)
-        elif value is None and "." in key:
-            OmegaConf.update(merged, key, None, merge=False)
-    return merged
 
 
 def resolve_env_id(cfg: DictConfig, dataset: OfflineDataset) -> str:
