@@ -52,7 +52,7 @@ class GaussianEnsemble(nn.Module):
         >>> model = GaussianEnsemble(3, 1, num_members=4, hidden=8, layers=2)
         >>> mean, logvar = model(torch.zeros(5, 3), torch.zeros(5, 1))
         >>> mean.shape, logvar.shape, model.elites.tolist()
-        (torch.Size([4, 5, 4]), torch.Size([4, 5, 4]), [0, 1, 2])
+        (torch.Size([4, 5, 4]), torch.Size([4, 5, 4]), [0, 1])
     """
 
     def __init__(
