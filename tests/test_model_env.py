@@ -218,10 +218,12 @@ def test_recurrent_policy_state_and_extra_keys_are_carried():
     assert "penalty" not in traj.keys() and traj["next", "penalty"].shape == (5, 4, 1)
 
 
-def test_large_batch_of_start_states():
-    env = EnsembleModelEnv(constant_model(), stats=_stats(), termination="none", chunk_size=4096)
-    traj = imagine(env, _start(20000), None, horizon=2)
-    assert traj.shape == (20000, 2) and traj["valid"].all()
+@pytest.mark.parametrize("n", [1, 20000])
+def test_one_to_many_start_states(n):
+    env = EnsembleModelEnv(constant_model(), stats=_stats(), termination="none")
+    traj = imagine(env, _start(n), None, horizon=2)
+    assert traj.shape == (n, 2) and traj["valid"].all()
+    assert torch.allclose(traj["next", "observation"][:, -1, 0], torch.full((n,), 2.0), atol=1e-3)
 
 
 def test_bad_inputs_fail_clearly():
