@@ -205,7 +205,9 @@ def test_recurrent_policy_state_and_extra_keys_are_carried():
     start["value_hidden"] = torch.randn(5, 1, 3)
     start["is_init"] = torch.zeros(5, 1, dtype=torch.bool)
     start["prev_action"] = torch.rand(5, DA)
+    before = start.clone()
     traj = imagine(env, start, _gru_policy(), horizon=4)
+    assert set(start.keys()) == set(before.keys()) and (start == before).all()  # input untouched
     torch.testing.assert_close(traj["policy_hidden"][:, 0], start["policy_hidden"])
     torch.testing.assert_close(traj["policy_hidden"][:, 1:], traj["next", "policy_hidden"][:, :-1])
     assert not torch.allclose(traj["policy_hidden"][:, 1], traj["policy_hidden"][:, 0])
