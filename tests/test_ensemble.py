@@ -43,6 +43,10 @@ def test_ensemble_linear_rejects_bad_shapes():
         layer(torch.zeros(3, 2, 4))
     with pytest.raises(ValueError, match="num_members"):
         EnsembleLinear(4, 3, num_members=0)
+    with pytest.raises(ValueError, match="num_members must be >= 1"):
+        GaussianEnsemble(3, 2, num_members=0)
+    with pytest.raises(ValueError, match="layers >= 1"):
+        GaussianEnsemble(3, 2, num_members=2, layers=0)
 
 
 def test_mlp_inplace_silu_under_no_grad_matches_autograd_path():

@@ -71,6 +71,8 @@ class GaussianEnsemble(nn.Module):
         super().__init__()
         if obs_dim < 1 or act_dim < 1:
             raise ValueError(f"obs_dim and act_dim must be >= 1, got {obs_dim}, {act_dim}")
+        if int(num_members) < 1:
+            raise ValueError(f"num_members must be >= 1, got {num_members}")
         num_elites = default_num_elites(num_members) if num_elites is None else int(num_elites)
         if not 1 <= num_elites <= num_members:
             raise ValueError(
