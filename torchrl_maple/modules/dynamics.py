@@ -221,11 +221,11 @@ class GaussianEnsemble(nn.Module):
         out = obs.new_empty(n_rows, 2 * self.out_dim)
         norm = obs.new_full((n_rows,), -1.0)
         bufs = [obs.new_empty(block, min(chunk, n_rows), self.hidden) for _ in range(2)]
+        blocks = [_block_weights(weights, e0, block) for e0 in range(0, e, block)]
         for start in range(0, n_rows, chunk):  # tiling loops: row chunks x member blocks
             rows = slice(start, start + chunk)
             x = self.normalize_inputs(obs[rows], act[rows])
-            for e0 in range(0, e, block):
-                sub = [(w[e0 : e0 + block], b[e0 : e0 + block]) for w, b in weights]
+            for e0, sub in zip(range(0, e, block), blocks):
                 self._block_step(x, sub, bufs, pos[rows] - e0, out[rows], norm[rows])
         mean, logvar = out.split(self.out_dim, dim=-1)
         noise = torch.randn(mean.shape, generator=generator, device=device, dtype=mean.dtype)
@@ -235,8 +235,8 @@ class GaussianEnsemble(nn.Module):
     def _block_step(self, x, weights, bufs, pos, out, norm) -> None:
         """Members of one block on one row chunk: update ``norm`` (running max of the summed
         variance) and write ``out = [mean, logvar]`` of the rows whose member ``pos`` is here."""
-        n, size = x.shape[0], weights[0][0].shape[0]
-        h = _ensemble_features(x, weights[:-1], [b[:size, :n] for b in bufs])
+        n, size = x.shape[0], weights[-1][0].shape[0]
+        h = _ensemble_features(x, weights[:-1], bufs, size)
         w_out, b_out = weights[-1]
         y = torch.baddbmm(b_out, h, w_out)  # [size, n, 2 * out]
         logvar = self.bound_logvar(y[..., self.out_dim :])
@@ -258,13 +258,29 @@ def auto_chunk_size(num_members: int) -> int:
     return int(min(1024, max(64, 2 ** math.floor(math.log2(6400 / max(num_members, 1))))))
 
 
-def _ensemble_features(x: torch.Tensor, weights: list, bufs: list[torch.Tensor]) -> torch.Tensor:
-    """Hidden layers of the members in ``weights`` on a shared input ``x [n, in]``, in place."""
+def _block_weights(weights: list, e0: int, size: int) -> list:
+    """The members ``e0 : e0 + size`` of every layer (views); the first layer flattened to
+    ``[in, size * hidden]`` so that a shared input needs one dense matmul."""
+    sub = [(w[e0 : e0 + size], b[e0 : e0 + size]) for w, b in weights]
+    w0, b0 = sub[0]
+    sub[0] = (w0.transpose(0, 1).reshape(w0.shape[1], -1), b0.transpose(0, 1).reshape(1, -1))
+    return sub
+
+
+def _ensemble_features(x: torch.Tensor, weights: list, bufs: list, size: int) -> torch.Tensor:
+    """Hidden layers of one block (``_block_weights``) on a shared input ``x [n, in]``, in place.
+
+    Layer 1 is one ``addmm`` into ``[n, size * hidden]``, read by layer 2 as the strided view
+    ``[size, n, hidden]``; the others are one ``baddbmm`` each into the reused buffers.
+    """
     w0, b0 = weights[0]
-    h = torch.baddbmm(b0, x.expand(w0.shape[0], *x.shape), w0, out=bufs[0])
+    n, hidden = x.shape[0], bufs[0].shape[-1]
+    flat = bufs[0].view(-1)[: n * size * hidden].view(n, size * hidden)
+    h = torch.addmm(b0, x, w0, out=flat)
     F.silu(h, inplace=True)
+    h = h.view(n, size, hidden).transpose(0, 1)
     for i, (w, b) in enumerate(weights[1:], start=1):
-        h = torch.baddbmm(b, h, w, out=bufs[i % 2])
+        h = torch.baddbmm(b, h, w, out=bufs[i % 2][:size, :n])
         F.silu(h, inplace=True)
     return h
 
