@@ -5,7 +5,8 @@ samples/s (member-transitions per second through forward + backward + Adam) and 
 imagined rollout of N start states x H steps through ``EnsembleModelEnv`` + ``imagine`` (penalty
 over all members, uniform random actions) in model-steps/s and GFLOP/s; and the same rollout
 through a plain per-member Python loop (``nn.Linear`` layers), written here as the reference.
-``matmul_gflops`` is this machine's dense float32 matmul rate (2048 x 2048), the ceiling.
+``matmul_gflops`` is this machine's dense float32 matmul rate (2048 x 2048), the ceiling: the
+median of measurements at the start and after each ensemble (all in ``matmul_gflops_samples``).
 
     python bench/world_model.py                  # N = 50,000, H = 10 (E = 200: 5,000 x 2, scaled)
     python bench/world_model.py --threads 2 --clock wall
@@ -174,6 +175,7 @@ def main() -> None:
         n_loop, h_loop = (n, h) if big else (max(n // 5, 1), 2)
         entry["loop_rollout_steps_per_s"] = loop_rollout(model, n_loop, h_loop)
         entry["rollout_vs_loop"] = entry["rollout_steps_per_s"] / entry["loop_rollout_steps_per_s"]
+        entry["matmul_gflops_here"] = matmul_gflops()  # the ceiling again, right after
         entry["rollout_fraction_of_matmul"] = entry["rollout_gflops"] / result["matmul_gflops"]
         result["ensembles"][str(e)] = entry
     ens = result["ensembles"]
@@ -181,7 +183,11 @@ def main() -> None:
         result["cost_200_over_20"] = (
             ens["20"]["rollout_steps_per_s"] / ens["200"]["rollout_steps_per_s"]
         )
-    result["matmul_gflops_after"] = matmul_gflops()
+    samples = [result["matmul_gflops"]] + [v["matmul_gflops_here"] for v in ens.values()]
+    result["matmul_gflops_samples"] = samples
+    result["matmul_gflops"] = sorted(samples)[len(samples) // 2]  # the median: the ceiling
+    for v in ens.values():
+        v["rollout_fraction_of_matmul"] = v["rollout_gflops"] / result["matmul_gflops"]
     print(json.dumps(result, indent=1))
 
 
