@@ -9,7 +9,7 @@
 4. deployment in the real env, a table of return and D4RL normalized score (last and best), and
    ``learning_curves.png``; all under ``outputs/demo/`` (``--out``).
 
-    .venv/bin/python recipes/demo.py                 # ~6-9 min on 2 shared cores
+    .venv/bin/python recipes/demo.py                 # ~7 min on 2 shared cores
     .venv/bin/python recipes/demo.py --epochs 4 --steps 50 --size 10000   # a quicker look
 
 The paper's scale is ``python recipes/maple.py dataset.path=FILE`` (defaults = the paper).
@@ -80,14 +80,14 @@ def compose(overrides: list[str]):
 
 
 def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
-    horizon_pool = 5 * 2_000
+    pool = 5 * 2_000  # five rounds of 2,000 starts
     cfg = compose(
         [
             f"algo={algo}",
             f"seed={args.seed}",
             "progress=true",
             "trainer.rollout_batch_size=2000",
-            f"trainer.model_pool_size={horizon_pool}",
+            f"trainer.model_pool_size={pool}",
             f"trainer.batch_size={32 if algo == 'maple' else 256}",
             f"trainer.steps_per_epoch={args.steps}",
             f"trainer.epochs={args.epochs}",
