@@ -15,15 +15,6 @@ from torchrl_maple.objectives.sequence_sac import sequence_contexts
 DO, DA = 5, 2
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One torch thread: on a shared 2-core machine more threads only contend."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def _step_contexts(phi, obs, prev, h0, is_init):
     """Single-step rollout of ``phi`` over [B, T], carrying the hidden state step to step."""
     hidden, out = h0, []

@@ -8,7 +8,6 @@ previous action zero at reset). ~70 s on 2 shared cores.
 
 from __future__ import annotations
 
-import pytest
 import torch
 
 from torchrl_maple.data import collect_dataset
@@ -24,15 +23,6 @@ from torchrl_maple.trainers import (
     UncertaintyPenalty,
 )
 from torchrl_maple.trainers.world_model import train_world_model
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One torch thread: on a shared 2-core machine more threads only contend."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def inverted_pendulum_termination(obs, act, next_obs):

@@ -30,15 +30,6 @@ from torchrl_maple.trainers.world_model import train_world_model
 HID = 16
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One torch thread: on a shared 2-core machine more threads only contend."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def pendulum():
     dataset = collect_dataset("Pendulum-v1", 600, seed=0, progress=False)

@@ -17,14 +17,6 @@ from torchrl_maple.modules import ContextExtractor, GaussianEnsemble
 DO, DA, E = 3, 2, 4
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def _stats(low=-1.0, high=1.0) -> DatasetStats:
     return DatasetStats(
         obs_mean=torch.zeros(DO),

@@ -13,15 +13,6 @@ from torchrl_maple.objectives.sequence_sac import SequenceSACLoss, sequence_cont
 DO, DA, HID, CTX = 4, 2, 16, 3
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One torch thread: on a shared 2-core machine more threads only contend."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def _loss(recurrent=True, gamma=0.9):
     torch.manual_seed(0)
     if not recurrent:

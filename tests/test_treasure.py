@@ -33,15 +33,6 @@ from torchrl_maple.trainers.treasure_ppo import (
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """The toy's tensors are tiny: on a shared CPU more threads only contend (10x slower here)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def _always(action: int):
     def policy(td):
         n = td.batch_size[0]
