@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import hydra
+import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
@@ -39,7 +40,7 @@ def _collect(env_id: str, quality: str, cfg: DictConfig, path: Path, progress: b
     ret = meta["behavior_return_mean"]
     score = None
     if ret is not None and env_family(env_id) in ("hopper", "halfcheetah", "walker2d"):
-        score = float(normalized_score(ret, env_id)) * 100
+        score = float(normalized_score(ret, env_id))  # D4RL x100 scale already
     return {
         "env": env_id,
         "quality": quality,
@@ -57,6 +58,7 @@ def _collect(env_id: str, quality: str, cfg: DictConfig, path: Path, progress: b
 
 @hydra.main(version_base=None, config_path="config", config_name="collect")
 def main(cfg: DictConfig) -> dict:
+    torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     if cfg.suite not in (None, "mujoco"):
         raise ValueError(f"suite={cfg.suite!r} is unknown; use suite=mujoco or leave it null")

@@ -10,3 +10,4 @@ suite: null                  # mujoco: every quality of Hopper-v5, HalfCheetah-v
 suite_envs: [Hopper-v5, HalfCheetah-v5, Walker2d-v5]
 out_dir: null                # folder for suite=mujoco; null: <hydra run dir>/datasets
 snapshot_root: null          # folder with manifest.json; null: the snapshots shipped in the package
+threads: 1                   # torch.set_num_threads (the policy is a small MLP)
