@@ -18,7 +18,6 @@ The paper's scale is ``python recipes/maple.py dataset.path=FILE`` (defaults = t
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -32,6 +31,7 @@ from utils import make_logger, make_trainer, make_world_model  # noqa: E402
 
 from torchrl_maple.data import collect_dataset, read_d4rl  # noqa: E402
 from torchrl_maple.evaluation import safe_normalized_score  # noqa: E402
+from torchrl_maple.io import atomic_write_json
 from torchrl_maple.trainers import UncertaintyPenalty  # noqa: E402
 
 CONFIG_DIR = str(Path(__file__).resolve().parent / "config")
@@ -183,7 +183,7 @@ def main(argv=None) -> dict:
         "seconds": total,
         "world_model": {k: v for k, v in report.items() if k != "history"},
     }
-    (out / "demo_summary.json").write_text(json.dumps(result, indent=1, default=str))
+    atomic_write_json(result, out / "demo_summary.json")
     return result
 
 

@@ -14,7 +14,6 @@ normalized score, epochs, seconds per phase, the learning curve).
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -30,6 +29,8 @@ from utils import (
     make_world_model,
     resolve_env_id,
 )
+
+from torchrl_maple.io import atomic_write_json
 
 
 @hydra.main(version_base=None, config_path="config", config_name="maple")
@@ -68,7 +69,7 @@ def main(cfg: DictConfig) -> dict:
     )
     summary["seconds"]["world_model"] = world_model_seconds
     summary["seconds"]["total"] = time.perf_counter() - t0
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_json(summary, out / "summary.json")
     return summary
 
 

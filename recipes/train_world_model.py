@@ -14,7 +14,6 @@ Other recipes reuse :func:`make_dataset` and :func:`make_world_model` (same conf
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.record.loggers import get_logger
 
 from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl
+from torchrl_maple.io import atomic_write_json
 from torchrl_maple.trainers.world_model import load_world_model, save_world_model, train_world_model
 
 
@@ -114,7 +114,7 @@ def main(cfg: DictConfig) -> dict:
         **report,
     }
     summary.pop("history", None)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_json(summary, out / "summary.json")
     return summary
 
 

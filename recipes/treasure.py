@@ -11,7 +11,6 @@ evaluates both and the tabular optimal / probe-reduce references in each world, 
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from tqdm import tqdm
 
 from torchrl_maple.envs.treasure import WORLDS, TreasureExplorerEnv
 from torchrl_maple.envs.treasure_policies import reference_returns, tabular_policy
+from torchrl_maple.io import atomic_write_json
 from torchrl_maple.trainers.treasure_ppo import (
     PPOConfig,
     evaluate,
@@ -166,7 +166,7 @@ def main(cfg: DictConfig) -> dict:
     plot_learning_curves(curves, refs, out / "learning_curves.png")
     plot_cumulative(results, out / "cumulative_reward.png")
     plot_actions(results, out / "actions.png")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    atomic_write_json(summary, out / "summary.json")
     return summary
 
 

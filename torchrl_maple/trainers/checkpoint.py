@@ -16,22 +16,15 @@ from dataclasses import asdict
 import numpy as np
 import torch
 
+from torchrl_maple.io import atomic_torch_save
+
 FORMAT = "torchrl_maple.maple_checkpoint/1"
 LATEST = "checkpoint.pt"
 
 
 def atomic_save(obj, path: str) -> str:
     """``torch.save`` to ``path`` through a temporary file and a rename."""
-    path = os.fspath(path)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp.{os.getpid()}"
-    try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
+    return str(atomic_torch_save(obj, path))
 
 
 def trainer_state(trainer, extra: dict | None = None) -> dict:

@@ -13,7 +13,6 @@ batch counts transitions, as MOPO's SAC does.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from collections.abc import Iterable
@@ -28,6 +27,7 @@ from tqdm.auto import tqdm
 from torchrl_maple import keys as K
 from torchrl_maple.data import make_fifo_buffer, make_segment_buffer, make_segments, segment_steps
 from torchrl_maple.data.d4rl_io import OfflineDataset
+from torchrl_maple.io import atomic_write_json
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss
 
 STEP_KEYS = (
@@ -348,11 +348,7 @@ class MapleTrainer:
     def write_summary(self) -> dict:
         summary = self.summary()
         if self.output_dir is not None:
-            os.makedirs(self.output_dir, exist_ok=True)
-            path = os.path.join(self.output_dir, "summary.json")
-            with open(path + ".tmp", "w") as f:
-                json.dump(summary, f, indent=2)
-            os.replace(path + ".tmp", path)
+            atomic_write_json(summary, os.path.join(self.output_dir, "summary.json"), indent=2)
         return summary
 
 

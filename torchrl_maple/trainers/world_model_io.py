@@ -10,6 +10,7 @@ import os
 import torch
 
 from torchrl_maple import keys as K
+from torchrl_maple.io import atomic_torch_save
 from torchrl_maple.modules.dynamics import GaussianEnsemble
 
 FORMAT = "torchrl_maple.world_model/1"
@@ -45,7 +46,7 @@ def save_world_model(
         "fingerprint": dataset_fingerprint(dataset) if dataset is not None else None,
         "config": dict(config or {}),
     }
-    torch.save(payload, path)
+    atomic_torch_save(payload, path)
     return path
 
 
