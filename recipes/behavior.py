@@ -25,6 +25,7 @@ from torchrl.record.loggers import get_logger
 
 from torchrl_maple.behavior import SACConfig, SACTrainer
 from torchrl_maple.behavior.manifest import MEDIUM_TARGETS, SNAPSHOT_DIR, publish_run
+from torchrl_maple.io import atomic_write_json
 
 
 def _medium_target(cfg: DictConfig) -> float | None:
@@ -94,7 +95,7 @@ def main(cfg: DictConfig) -> dict:
         summary["published"] = publish_run(
             run_dir, target=target, n_replay=int(cfg.n_replay), root=root
         )
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_json(summary, out / "summary.json")
     return summary
 
 

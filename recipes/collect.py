@@ -11,7 +11,6 @@ dataset) into hydra's output directory.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from tqdm import tqdm
 from torchrl_maple.behavior.datasets import QUALITIES, collect_quality
 from torchrl_maple.behavior.manifest import SNAPSHOT_DIR
 from torchrl_maple.data import env_family, normalized_score
+from torchrl_maple.io import atomic_write_json
 
 
 def dataset_name(env_id: str, quality: str) -> str:
@@ -85,7 +85,7 @@ def main(cfg: DictConfig) -> dict:
         "time_s": round(elapsed, 1),
         "steps_per_s": round(total / elapsed, 1),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_json(summary, out / "summary.json")
     return summary
 
 

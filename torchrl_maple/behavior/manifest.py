@@ -18,6 +18,8 @@ import os
 import shutil
 from pathlib import Path
 
+from torchrl_maple.io import atomic_write_json
+
 SNAPSHOT_DIR = Path(__file__).resolve().parent / "snapshots"
 MANIFEST_NAME = "manifest.json"
 MAX_SNAPSHOT_BYTES = 1_000_000
@@ -114,9 +116,7 @@ def publish_run(
     }
     manifest = load_manifest(root)
     manifest[env_id] = entry
-    tmp = root / f".{MANIFEST_NAME}.tmp"
-    tmp.write_text(json.dumps(dict(sorted(manifest.items())), indent=1) + "\n")
-    tmp.replace(root / MANIFEST_NAME)
+    atomic_write_json(dict(sorted(manifest.items())), root / MANIFEST_NAME)
     return entry
 
 

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from torchrl_maple.behavior.agent import make_actor_net
+from torchrl_maple.io import atomic_torch_save
 
 SNAPSHOT_FORMAT = 1
 
@@ -42,16 +43,6 @@ def save_snapshot(
         "info": dict(info or {}),
     }
     atomic_torch_save(payload, path)
-
-
-def atomic_torch_save(obj, path: str | os.PathLike) -> None:
-    """``torch.save`` to a temporary file in the same folder, then ``os.replace`` it into place,
-    so a reader (or a resumed run after a crash) never sees a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
 
 
 class SnapshotPolicy:

@@ -26,7 +26,8 @@ from tqdm.auto import tqdm
 
 from torchrl_maple import keys as K
 from torchrl_maple.behavior.agent import make_sac, sac_update
-from torchrl_maple.behavior.policy import atomic_torch_save, save_snapshot, squashed_action
+from torchrl_maple.behavior.policy import save_snapshot, squashed_action
+from torchrl_maple.io import atomic_torch_save
 
 log = logging.getLogger(__name__)
 CHECKPOINT = "checkpoint.pt"
