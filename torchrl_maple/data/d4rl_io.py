@@ -175,6 +175,23 @@ def _trajectory_ends(arrays: dict[str, np.ndarray]) -> np.ndarray:
     return ends
 
 
+def trajectory_columns(
+    ends: np.ndarray, actions: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """From per-step trajectory ends: ``(starts, episode, step_count, prev_action)``.
+
+    ``episode`` counts trajectories from 0, ``step_count`` is the index within a trajectory and
+    ``prev_action`` the action before each step (zeros at a trajectory start).
+    """
+    starts = np.concatenate([[True], ends[:-1]])
+    episode = (np.cumsum(starts) - 1).astype(np.int64)
+    idx = np.arange(len(ends))
+    step_count = (idx - np.maximum.accumulate(np.where(starts, idx, 0))).astype(np.int64)
+    prev_action = np.concatenate([np.zeros_like(actions[:1]), actions[:-1]])
+    prev_action[starts] = 0.0
+    return starts, episode, step_count, prev_action
+
+
 def read_d4rl(path: str | os.PathLike, env_id: str | None = None) -> OfflineDataset:
     """Read a local D4RL-format HDF5 file into an :class:`OfflineDataset`.
 
@@ -204,13 +221,8 @@ def read_d4rl(path: str | os.PathLike, env_id: str | None = None) -> OfflineData
     else:
         next_obs = np.concatenate([obs[1:], np.zeros_like(obs[:1])])
         keep = ~ends  # a trajectory's last step has no known next state
-    starts = np.concatenate([[True], ends[:-1]])
-    episode = np.cumsum(starts) - 1
     actions = arrays["actions"].astype(np.float32)
-    prev_action = np.concatenate([np.zeros_like(actions[:1]), actions[:-1]])
-    prev_action[starts] = 0.0
-    idx = np.arange(n)
-    step_count = idx - np.maximum.accumulate(np.where(starts, idx, 0))
+    starts, episode, step_count, prev_action = trajectory_columns(ends, actions)
     # after dropping, the new last kept step of a trajectory ends it (truncated unless terminal)
     kept_ends = keep & (np.concatenate([~keep[1:] | starts[1:], [True]]))
     terminated = terminals & keep
@@ -220,8 +232,8 @@ def read_d4rl(path: str | os.PathLike, env_id: str | None = None) -> OfflineData
             K.OBSERVATION: obs,
             K.ACTION: actions,
             K.PREV_ACTION: prev_action,
-            K.EPISODE: episode.astype(np.int64),
-            K.STEP_COUNT: step_count.astype(np.int64),
+            K.EPISODE: episode,
+            K.STEP_COUNT: step_count,
             K.NEXT: {
                 K.OBSERVATION: next_obs,
                 K.REWARD: arrays["rewards"].reshape(n, 1).astype(np.float32),

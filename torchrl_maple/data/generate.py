@@ -15,7 +15,7 @@ from tensordict import TensorDict
 from tqdm.auto import tqdm
 
 from torchrl_maple import keys as K
-from torchrl_maple.data.d4rl_io import OfflineDataset, write_d4rl
+from torchrl_maple.data.d4rl_io import OfflineDataset, trajectory_columns, write_d4rl
 from torchrl_maple.data.gym_utils import package_versions
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -114,20 +114,15 @@ def collect_dataset(
 def _to_tensordict(buf: dict[str, np.ndarray]) -> TensorDict:
     n = len(buf["obs"])
     ends = buf["term"] | buf["trunc"]
-    starts = np.concatenate([[True], ends[:-1]])
-    episode = np.cumsum(starts) - 1
-    idx = np.arange(n)
-    step_count = idx - np.maximum.accumulate(np.where(starts, idx, 0))
-    prev_action = np.concatenate([np.zeros_like(buf["act"][:1]), buf["act"][:-1]])
-    prev_action[starts] = 0.0
+    _, episode, step_count, prev_action = trajectory_columns(ends, buf["act"])
     col = lambda x: torch.as_tensor(x).reshape(n, 1)  # noqa: E731
     return TensorDict(
         {
             K.OBSERVATION: buf["obs"],
             K.ACTION: buf["act"],
             K.PREV_ACTION: prev_action,
-            K.EPISODE: torch.as_tensor(episode, dtype=torch.long),
-            K.STEP_COUNT: torch.as_tensor(step_count, dtype=torch.long),
+            K.EPISODE: episode,
+            K.STEP_COUNT: step_count,
             K.NEXT: {
                 K.OBSERVATION: buf["next_obs"],
                 K.REWARD: col(buf["rew"]),

@@ -11,7 +11,14 @@ from collections.abc import Callable
 
 import torch
 
+from torchrl_maple.data.scores import env_family
+
 TerminationFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def _finite_and_bounded(next_obs: torch.Tensor) -> torch.Tensor:
+    """``[N]``: the state is finite and every ``|s'| < 100`` (shared by the MuJoCo rules)."""
+    return torch.isfinite(next_obs).all(-1) & (next_obs.abs() < 100).all(-1)
 
 
 def hopper_termination(
@@ -19,12 +26,7 @@ def hopper_termination(
 ) -> torch.Tensor:
     """Done unless finite, all ``|s'| < 100``, height ``s'[0] > 0.7``, ``|angle s'[1]| < 0.2``."""
     height, angle = next_obs[:, 0], next_obs[:, 1]
-    healthy = (
-        torch.isfinite(next_obs).all(-1)
-        & (next_obs.abs() < 100).all(-1)
-        & (height > 0.7)
-        & (angle.abs() < 0.2)
-    )
+    healthy = _finite_and_bounded(next_obs) & (height > 0.7) & (angle.abs() < 0.2)
     return (~healthy).unsqueeze(-1)
 
 
@@ -34,8 +36,7 @@ def walker2d_termination(
     """Done unless finite, all ``|s'| < 100``, ``0.8 < height < 2.0`` and ``-1 < angle < 1``."""
     height, angle = next_obs[:, 0], next_obs[:, 1]
     healthy = (
-        torch.isfinite(next_obs).all(-1)
-        & (next_obs.abs() < 100).all(-1)
+        _finite_and_bounded(next_obs)
         & (height > 0.8)
         & (height < 2.0)
         & (angle > -1.0)
@@ -48,8 +49,7 @@ def halfcheetah_termination(
     obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor
 ) -> torch.Tensor:
     """Done only if some ``|s'| >= 100`` (or the state is not finite)."""
-    bad = ~torch.isfinite(next_obs).all(-1) | (next_obs.abs() >= 100).any(-1)
-    return bad.unsqueeze(-1)
+    return (~_finite_and_bounded(next_obs)).unsqueeze(-1)
 
 
 def never_terminate(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
@@ -84,7 +84,7 @@ def get_termination(name: str | TerminationFn) -> TerminationFn:
     key = str(name).lower()
     if key in TERMINATION_RULES:
         return TERMINATION_RULES[key]
-    family = key.split("-")[0].replace("_", "")
+    family = env_family(key)
     if family in TERMINATION_RULES:
         return TERMINATION_RULES[family]
     raise KeyError(
