@@ -3,7 +3,8 @@
 Evaluates (stochastic actions) and saves an actor snapshot every ``sac.eval_every`` steps,
 checkpoints atomically every ``sac.checkpoint_every`` steps and resumes from ``run_dir``;
 ``publish=true`` copies the random / replay / medium / expert snapshots into the package and
-updates its manifest. Writes ``summary.json`` and CSV logs into hydra's output directory.
+updates its manifest. Writes ``summary.json``, ``learning_curve.png`` and CSV logs into hydra's
+output directory.
 
     python recipes/behavior.py env=Hopper-v5 run_dir=/work/behavior_runs/Hopper-v5 publish=true
     python recipes/behavior.py env=Hopper-v5 run_dir=/work/behavior_runs/Hopper-v5 train=false \
@@ -25,6 +26,7 @@ from torchrl.record.loggers import get_logger
 
 from torchrl_maple.behavior import SACConfig, SACTrainer
 from torchrl_maple.behavior.manifest import MEDIUM_TARGETS, SNAPSHOT_DIR, publish_run
+from torchrl_maple.behavior.report import plot_learning_curves
 from torchrl_maple.io import atomic_write_json
 
 
@@ -96,6 +98,8 @@ def main(cfg: DictConfig) -> dict:
             run_dir, target=target, n_replay=int(cfg.n_replay), root=root
         )
     atomic_write_json(summary, out / "summary.json")
+    targets = {cfg.env: target} if target is not None else None
+    plot_learning_curves({cfg.env: result["evals"]}, out / "learning_curve.png", targets=targets)
     return summary
 
 

@@ -3,7 +3,7 @@
 One dataset (``env``, ``quality``, ``size``, ``out``) or, with ``suite=mujoco``, all fifteen
 (Hopper-v5, HalfCheetah-v5, Walker2d-v5 x random, medium, expert, medium-expert, medium-replay)
 into ``out_dir``. Writes ``summary.json`` (behaviour return, normalized score, steps/s per
-dataset) into hydra's output directory.
+dataset) and the same as a markdown table, ``datasets.md``, into hydra's output directory.
 
     python recipes/collect.py env=Hopper-v5 quality=medium size=200000 out=hopper-medium-v5.hdf5
     python recipes/collect.py suite=mujoco size=200000 out_dir=/work/datasets
@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from torchrl_maple.behavior.datasets import QUALITIES, collect_quality
 from torchrl_maple.behavior.manifest import SNAPSHOT_DIR
+from torchrl_maple.behavior.report import datasets_table
 from torchrl_maple.data import env_family, normalized_score
 from torchrl_maple.io import atomic_write_json
 
@@ -86,6 +87,8 @@ def main(cfg: DictConfig) -> dict:
         "steps_per_s": round(total / elapsed, 1),
     }
     atomic_write_json(summary, out / "summary.json")
+    (out / "datasets.md").write_text(datasets_table(results))
+    print(datasets_table(results))
     return summary
 
 

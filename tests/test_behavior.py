@@ -237,6 +237,7 @@ def test_recipes_smoke(tmp_path, monkeypatch, capsys):
     summary = json.loads((out / "train" / "summary.json").read_text())
     assert summary["steps"] == 300 and summary["medium_target_reached"]
     assert (out / "train" / "run" / "checkpoint.pt").is_file() and check_manifest(root) == []
+    assert (out / "train" / "learning_curve.png").stat().st_size > 10_000
     _run_recipe(
         "collect",
         [
@@ -252,6 +253,8 @@ def test_recipes_smoke(tmp_path, monkeypatch, capsys):
     summary = json.loads((out / "collect" / "summary.json").read_text())
     assert [d["quality"] for d in summary["datasets"]] == list(QUALITIES)
     assert len(list((out / "data").glob("pendulum-*-v5.hdf5"))) == 5
+    table = (out / "collect" / "datasets.md").read_text().splitlines()
+    assert len(table) == 2 + len(QUALITIES) and "| Pendulum-v1 | medium-replay | 300 |" in table[-1]
     with pytest.raises(SystemExit):  # hydra reports the error and exits
         _run_recipe("collect", ["suite=atari", f"hydra.run.dir={out / 'bad'}"], monkeypatch)
     assert "suite='atari' is unknown" in capsys.readouterr().err
