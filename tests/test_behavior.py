@@ -25,6 +25,7 @@ from torchrl_maple.behavior.manifest import (
     select_snapshots,
     snapshot_file,
 )
+from torchrl_maple.behavior.report import main as report_main
 from torchrl_maple.data import collect_dataset, env_dims, read_d4rl
 
 PENDULUM = SACConfig(
@@ -188,9 +189,11 @@ def test_shipped_manifest_matches_files():
             assert policy.info["step"] == snap["step"]
 
 
-def test_shipped_medium_dataset_return_matches_manifest(tmp_path):
+@pytest.mark.parametrize("env_id", ["Hopper-v5", "HalfCheetah-v5", "Walker2d-v5"])
+def test_shipped_medium_dataset_return_matches_manifest(env_id):
     manifest = load_manifest()
-    env_id = next(e for e in ("Hopper-v5", "HalfCheetah-v5", "Walker2d-v5") if e in manifest)
+    if env_id not in manifest:
+        pytest.skip(f"no {env_id} snapshots shipped yet")
     snap = manifest[env_id]["snapshots"]["medium"]
     ds = collect_quality(env_id, "medium", 4000, seed=0, progress=False)
     assert ds.metadata["behavior_episodes"] >= 3
@@ -258,3 +261,10 @@ def test_recipes_smoke(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit):  # hydra reports the error and exits
         _run_recipe("collect", ["suite=atari", f"hydra.run.dir={out / 'bad'}"], monkeypatch)
     assert "suite='atari' is unknown" in capsys.readouterr().err
+
+
+def test_report_figure_of_runs(pendulum_run, tmp_path):
+    png = report_main([str(pendulum_run["run_dir"]), "--out", str(tmp_path / "c.png")])
+    assert png.stat().st_size > 10_000
+    with pytest.raises(SystemExit, match="evals.json does not exist"):
+        report_main([str(tmp_path / "nowhere")])

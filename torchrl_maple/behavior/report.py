@@ -87,3 +87,30 @@ def datasets_table(results: Sequence[dict]) -> str:
             f"| {score} | {r['steps_per_s']:,.0f} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    """``python -m torchrl_maple.behavior.report RUN_DIR [RUN_DIR ...] --out curves.png``: one
+    figure of the learning curves of several ``recipes/behavior.py`` runs (their ``evals.json``).
+    """
+    import argparse
+    import json
+
+    from torchrl_maple.behavior.manifest import MEDIUM_TARGETS
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("run_dirs", nargs="+", type=Path)
+    parser.add_argument("--out", type=Path, default=Path("behavior_learning_curves.png"))
+    args = parser.parse_args(argv)
+    runs = {}
+    for run_dir in args.run_dirs:
+        path = run_dir / "evals.json"
+        if not path.is_file():
+            raise SystemExit(f"{path} does not exist: pass the run_dir of a behavior.py run")
+        data = json.loads(path.read_text())
+        runs[data["env_id"]] = data["evals"]
+    return plot_learning_curves(runs, args.out, targets=MEDIUM_TARGETS)
+
+
+if __name__ == "__main__":
+    print(main())
