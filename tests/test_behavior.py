@@ -18,6 +18,7 @@ from torchrl_maple.behavior.agent import make_actor_net
 from torchrl_maple.behavior.datasets import QUALITIES, collect_quality, concat_datasets
 from torchrl_maple.behavior.manifest import (
     MAX_SNAPSHOT_BYTES,
+    MEDIUM_TARGETS,
     SNAPSHOT_DIR,
     check_manifest,
     load_manifest,
@@ -177,7 +178,7 @@ def _assert_within_noise(meta: dict, snap: dict) -> None:
 
 def test_shipped_manifest_matches_files():
     manifest = load_manifest()
-    assert manifest, f"no snapshots shipped in {SNAPSHOT_DIR}"
+    assert set(MEDIUM_TARGETS) <= set(manifest), f"{SNAPSHOT_DIR} lacks an env's snapshots"
     assert check_manifest() == []
     for env_id, entry in manifest.items():
         assert {"random", "medium", "expert", "replay_1"} <= set(entry["snapshots"])
@@ -191,10 +192,7 @@ def test_shipped_manifest_matches_files():
 
 @pytest.mark.parametrize("env_id", ["Hopper-v5", "HalfCheetah-v5", "Walker2d-v5"])
 def test_shipped_medium_dataset_return_matches_manifest(env_id):
-    manifest = load_manifest()
-    if env_id not in manifest:
-        pytest.skip(f"no {env_id} snapshots shipped yet")
-    snap = manifest[env_id]["snapshots"]["medium"]
+    snap = load_manifest()[env_id]["snapshots"]["medium"]
     ds = collect_quality(env_id, "medium", 4000, seed=0, progress=False)
     assert ds.metadata["behavior_episodes"] >= 3
     _assert_within_noise(ds.metadata, snap)
