@@ -46,10 +46,11 @@ def plot_learning_curves(
         if target is not None:
             ax.axhline(target, color="C3", ls="--", lw=1, label=f"medium target {target:.0f}")
             picked = select_snapshots(list(evals), target)["snapshots"]
-            for name, color in (("medium", "C2"), ("expert", "C1")):
-                e = picked[name]
-                ax.plot(e["step"], e["return_mean"], "o", color=color, label=name)
+            for name, color, size in (("medium", "C2", 11), ("expert", "C1", 6)):
+                e = picked[name]  # the medium ring stays visible when expert is the same one
+                ax.plot(e["step"], e["return_mean"], "o", color=color, ms=size, label=name)
         ax.set_title(env_id)
+        ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
         ax.set_xlabel("environment steps")
         ax.set_ylabel("return (stochastic actions)")
         ax.grid(alpha=0.3)
