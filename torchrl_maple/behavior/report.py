@@ -81,7 +81,7 @@ def datasets_table(results: Sequence[dict]) -> str:
     for r in results:
         ret = "-"
         if r["return_mean"] is not None:
-            ret = f"{r['return_mean']:.0f} +- {r['return_std']:.0f}"
+            ret = f"{round(r['return_mean'])} +- {round(r['return_std'])}"
         score = "-" if r.get("normalized_score") is None else f"{r['normalized_score']:.1f}"
         lines.append(
             f"| {r['env']} | {r['quality']} | {r['size']:,} | {r['episodes']} | {ret} "
