@@ -15,7 +15,6 @@ output directory.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import hydra
@@ -25,7 +24,12 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.record.loggers import get_logger
 
 from torchrl_maple.behavior import SACConfig, SACTrainer
-from torchrl_maple.behavior.manifest import MEDIUM_TARGETS, SNAPSHOT_DIR, publish_run
+from torchrl_maple.behavior.manifest import (
+    MEDIUM_TARGETS,
+    SNAPSHOT_DIR,
+    load_run_evals,
+    publish_run,
+)
 from torchrl_maple.behavior.report import plot_learning_curves
 from torchrl_maple.io import atomic_write_json
 
@@ -38,10 +42,7 @@ def _medium_target(cfg: DictConfig) -> float | None:
 
 def _result_from_run_dir(run_dir: Path) -> dict:
     """The training result of an earlier (or still running) run, from its ``evals.json``."""
-    path = run_dir / "evals.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"train=false needs {path}: set run_dir= to a training run")
-    evals = json.loads(path.read_text())["evals"]
+    evals = load_run_evals(run_dir)["evals"]
     return {
         "step": evals[-1]["step"],
         "evals": evals,

@@ -87,8 +87,9 @@ def main(cfg: DictConfig) -> dict:
         "steps_per_s": round(total / elapsed, 1),
     }
     atomic_write_json(summary, out / "summary.json")
-    (out / "datasets.md").write_text(datasets_table(results))
-    print(datasets_table(results))
+    table = datasets_table(results)
+    (out / "datasets.md").write_text(table)
+    print(table)
     return summary
 
 

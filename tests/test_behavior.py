@@ -190,7 +190,7 @@ def test_shipped_manifest_matches_files():
             assert policy.info["step"] == snap["step"]
 
 
-@pytest.mark.parametrize("env_id", ["Hopper-v5", "HalfCheetah-v5", "Walker2d-v5"])
+@pytest.mark.parametrize("env_id", sorted(MEDIUM_TARGETS))
 def test_shipped_medium_dataset_return_matches_manifest(env_id):
     snap = load_manifest()[env_id]["snapshots"]["medium"]
     ds = collect_quality(env_id, "medium", 4000, seed=0, progress=False)

@@ -65,6 +65,17 @@ def load_manifest(root: str | os.PathLike = SNAPSHOT_DIR) -> dict:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
+def load_run_evals(run_dir: str | os.PathLike) -> dict:
+    """The ``evals.json`` of a training run (``env_id``, ``config``, ``evals``), even one still
+    training; a clear ``FileNotFoundError`` if ``run_dir`` holds none."""
+    path = Path(run_dir) / "evals.json"
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{path} does not exist: run recipes/behavior.py with run_dir={run_dir} first"
+        )
+    return json.loads(path.read_text())
+
+
 def publish_run(
     run_dir: str | os.PathLike,
     *,
@@ -77,12 +88,7 @@ def publish_run(
     Returns the env's manifest entry. ``target`` defaults to :data:`MEDIUM_TARGETS`.
     """
     run_dir, root = Path(run_dir), Path(root)
-    evals_file = run_dir / "evals.json"
-    if not evals_file.is_file():
-        raise FileNotFoundError(
-            f"{evals_file} does not exist: run recipes/behavior.py with run_dir={run_dir} first"
-        )
-    record = json.loads(evals_file.read_text())
+    record = load_run_evals(run_dir)
     env_id, evals = record["env_id"], record["evals"]
     if target is None:
         if env_id not in MEDIUM_TARGETS:

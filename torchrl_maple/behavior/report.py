@@ -11,7 +11,7 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from torchrl_maple.behavior.manifest import select_snapshots
+from torchrl_maple.behavior.manifest import MEDIUM_TARGETS, load_run_evals, select_snapshots
 
 
 def plot_learning_curves(
@@ -95,9 +95,6 @@ def main(argv: Sequence[str] | None = None) -> Path:
     figure of the learning curves of several ``recipes/behavior.py`` runs (their ``evals.json``).
     """
     import argparse
-    import json
-
-    from torchrl_maple.behavior.manifest import MEDIUM_TARGETS
 
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("run_dirs", nargs="+", type=Path)
@@ -105,11 +102,11 @@ def main(argv: Sequence[str] | None = None) -> Path:
     args = parser.parse_args(argv)
     runs = {}
     for run_dir in args.run_dirs:
-        path = run_dir / "evals.json"
-        if not path.is_file():
-            raise SystemExit(f"{path} does not exist: pass the run_dir of a behavior.py run")
-        data = json.loads(path.read_text())
-        runs[data["env_id"]] = data["evals"]
+        try:
+            record = load_run_evals(run_dir)
+        except FileNotFoundError as err:
+            raise SystemExit(str(err)) from None
+        runs[record["env_id"]] = record["evals"]
     return plot_learning_curves(runs, args.out, targets=MEDIUM_TARGETS)
 
 
