@@ -82,7 +82,8 @@ def datasets_table(results: Sequence[dict]) -> str:
         ret = "-"
         if r["return_mean"] is not None:
             ret = f"{round(r['return_mean'])} +- {round(r['return_std'])}"
-        score = "-" if r.get("normalized_score") is None else f"{r['normalized_score']:.1f}"
+        score = r.get("normalized_score")
+        score = "-" if score is None else f"{round(score, 1) + 0.0:.1f}"  # + 0.0: no "-0.0"
         lines.append(
             f"| {r['env']} | {r['quality']} | {r['size']:,} | {r['episodes']} | {ret} "
             f"| {score} | {r['steps_per_s']:,.0f} |"
