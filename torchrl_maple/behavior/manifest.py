@@ -22,6 +22,7 @@ from torchrl_maple.io import atomic_write_json
 
 SNAPSHOT_DIR = Path(__file__).resolve().parent / "snapshots"
 MANIFEST_NAME = "manifest.json"
+EVALS = "evals.json"  # a training run's evaluations, written by SACTrainer
 MAX_SNAPSHOT_BYTES = 1_000_000
 MEDIUM_TARGETS = {"HalfCheetah-v5": 4770.0, "Hopper-v5": 1420.0, "Walker2d-v5": 3200.0}
 """About D4RL's medium-v2 returns (halfcheetah, hopper, walker2d): the default medium targets."""
@@ -68,7 +69,7 @@ def load_manifest(root: str | os.PathLike = SNAPSHOT_DIR) -> dict:
 def load_run_evals(run_dir: str | os.PathLike) -> dict:
     """The ``evals.json`` of a training run (``env_id``, ``config``, ``evals``), even one still
     training; a clear ``FileNotFoundError`` if ``run_dir`` holds none."""
-    path = Path(run_dir) / "evals.json"
+    path = Path(run_dir) / EVALS
     if not path.is_file():
         raise FileNotFoundError(
             f"{path} does not exist: run recipes/behavior.py with run_dir={run_dir} first"

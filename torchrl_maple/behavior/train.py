@@ -12,7 +12,6 @@ RNG states) atomically so that an interrupted run resumes where it stopped.
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import time
 from collections.abc import Callable
@@ -26,12 +25,12 @@ from tqdm.auto import tqdm
 
 from torchrl_maple import keys as K
 from torchrl_maple.behavior.agent import make_sac, sac_update
+from torchrl_maple.behavior.manifest import EVALS
 from torchrl_maple.behavior.policy import save_snapshot, squashed_action
-from torchrl_maple.io import atomic_torch_save
+from torchrl_maple.io import atomic_torch_save, atomic_write_json
 
 log = logging.getLogger(__name__)
 CHECKPOINT = "checkpoint.pt"
-EVALS = "evals.json"
 
 
 @dataclasses.dataclass
@@ -225,18 +224,9 @@ class SACTrainer:
         )
         result["snapshot"] = name
         self.evals.append(result)
-        tmp = self.run_dir / f".{EVALS}.tmp"
-        tmp.write_text(
-            json.dumps(
-                {
-                    "env_id": self.env_id,
-                    "config": dataclasses.asdict(self.cfg),
-                    "evals": self.evals,
-                },
-                indent=1,
-            )
-        )
-        tmp.replace(self.run_dir / EVALS)
+        config = dataclasses.asdict(self.cfg)
+        record = {"env_id": self.env_id, "config": config, "evals": self.evals}
+        atomic_write_json(record, self.run_dir / EVALS)
         if self.log_fn is not None:
             self.log_fn({f"eval/{k}": v for k, v in result.items() if k != "snapshot"}, self.step)
         return result
