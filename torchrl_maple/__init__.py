@@ -4,3 +4,17 @@ Chen, Luo, Yu et al., "Offline Model-based Adaptable Policy Learning" (NeurIPS 2
 """
 
 __version__ = "0.1.0"
+
+
+def load_policy(path, *, env_id=None):
+    """Load a run directory or checkpoint as a deployable policy (:mod:`torchrl_maple.deploy`)."""
+    from torchrl_maple.deploy import load_policy as _load
+
+    return _load(path, env_id=env_id)
+
+
+def export_policy(path, out, *, format=None, env_id=None):
+    """Export one policy step as a program that runs without this package."""
+    from torchrl_maple.deploy import export_policy as _export
+
+    return _export(path, out, format=format, env_id=env_id)

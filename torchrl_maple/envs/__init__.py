@@ -3,6 +3,12 @@
 from torchrl_maple.envs.model_env import EnsembleModelEnv as EnsembleModelEnv
 from torchrl_maple.envs.model_env import default_clip_bounds as default_clip_bounds
 from torchrl_maple.envs.model_env import imagine as imagine
+from torchrl_maple.envs.perturb import PerturbationError as PerturbationError
+from torchrl_maple.envs.perturb import PerturbedGymEnv as PerturbedGymEnv
+from torchrl_maple.envs.perturb import make_perturbed_env as make_perturbed_env
+from torchrl_maple.envs.perturb import parse_perturbation as parse_perturbation
+from torchrl_maple.envs.perturb import perturbed_env_factory as perturbed_env_factory
+from torchrl_maple.envs.perturb import register_perturbed_env as register_perturbed_env
 from torchrl_maple.envs.termination import TERMINATION_RULES as TERMINATION_RULES
 from torchrl_maple.envs.termination import get_termination as get_termination
 from torchrl_maple.envs.termination import register_termination as register_termination

@@ -1,0 +1,204 @@
+"""Deploy a trained policy: load it, act with it, roll it out in TorchRL (paper Sec. 4.2, 6).
+
+At deployment MAPLE's adaptable policy reads the history: each step the context extractor
+``phi_p`` takes ``(s_t, a_{t-1})`` and its recurrent state, gives ``z_t``, and the actor acts on
+``(s_t, z_t)``; the recurrent state and the previous action start at zero and are carried from
+step to step. :class:`DeployedPolicy` keeps that state itself, so a user writes::
+
+    policy = load_policy("outputs/maple/maple/RUN")
+    policy.reset()
+    action = policy.act(observation)          # numpy in, numpy out, tanh(mean) by default
+
+and ``policy.module`` is the same policy as a TensorDict module for TorchRL rollouts
+(``policy.make_env()`` adds the recurrent-state and previous-action primers to a TorchRL env).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import Unbounded
+from torchrl.envs import Compose, DoubleToFloat, InitTracker, TensorDictPrimer, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchrl_maple import keys as K
+from torchrl_maple.deploy.spec import PolicyCheckpoint, PolicyLoadError, PolicySpec, read_checkpoint
+from torchrl_maple.modules import ContextExtractor, make_actor
+
+
+class _Identity(nn.Module):
+    def forward(self, action: torch.Tensor) -> torch.Tensor:
+        return action
+
+
+def build_policy_modules(spec: PolicySpec) -> tuple[ContextExtractor | None, nn.Module]:
+    """``(phi_p or None, actor)`` of the shapes in ``spec`` (fresh weights)."""
+    actor = make_actor(
+        spec.observation_dim,
+        spec.action_dim,
+        context_dim=spec.context_dim,
+        hidden=list(spec.actor_hidden),
+        action_low=torch.tensor(spec.action_low),
+        action_high=torch.tensor(spec.action_high),
+    )
+    extractor = None
+    if spec.recurrent:
+        extractor = ContextExtractor(
+            spec.observation_dim,
+            spec.action_dim,
+            hidden_size=int(spec.hidden_size),
+            context_dim=int(spec.context_dim),
+        )
+    return extractor, actor
+
+
+def _load(module: nn.Module, state: dict, what: str, ckpt: PolicyCheckpoint) -> None:
+    try:
+        module.load_state_dict(state)
+    except RuntimeError as err:
+        spec = ckpt.spec
+        raise PolicyLoadError(
+            f"checkpoint {ckpt.path!r} does not fit the {what} its config describes "
+            f"({spec.algo}: observation {spec.observation_dim}, action {spec.action_dim}, "
+            f"actor {spec.actor_hidden}, context {spec.context_dim}, GRU {spec.hidden_size}, "
+            f"env {spec.env_id}); was it trained on another env or with other widths? {err}"
+        ) from None
+
+
+class DeployedPolicy:
+    """A policy that carries its own recurrent state and previous action.
+
+    Args:
+        actor: the probabilistic actor (reads ``observation`` and, if recurrent, ``context``).
+        extractor: MAPLE's ``phi_p`` (``None`` for a memoryless policy such as MOPO's).
+        spec: its :class:`PolicySpec`.
+
+    Attributes:
+        module: a TensorDict module reading ``observation``, ``prev_action``, ``is_init`` and
+            ``policy_hidden`` and writing ``action``, ``("next", "policy_hidden")`` and
+            ``("next", "prev_action")``; use it in TorchRL rollouts with :meth:`make_env`.
+    """
+
+    def __init__(self, actor: nn.Module, extractor: ContextExtractor | None, spec: PolicySpec):
+        self.actor, self.extractor, self.spec = actor, extractor, spec
+        carry = TensorDictModule(_Identity(), [K.ACTION], [(K.NEXT, K.PREV_ACTION)])
+        parts = [extractor, actor] if extractor is not None else [actor]
+        self.module = TensorDictSequential(*parts, carry).eval()
+        self.hidden_key = extractor.hidden_key if extractor is not None else None
+        self._state: TensorDict | None = None
+
+    @property
+    def hidden_shape(self) -> tuple[int, ...] | None:
+        return None if self.extractor is None else self.extractor.hidden_shape
+
+    def reset(self) -> None:
+        """Zero the recurrent state and the previous action (a new episode)."""
+        self._state = None
+
+    def _initial_state(self, n: int) -> TensorDict:
+        state = TensorDict(
+            {
+                K.PREV_ACTION: torch.zeros(n, self.spec.action_dim),
+                K.IS_INIT: torch.ones(n, 1, dtype=torch.bool),
+            },
+            [n],
+        )
+        if self.hidden_key is not None:
+            state[self.hidden_key] = torch.zeros(n, *self.hidden_shape)
+        return state
+
+    @torch.no_grad()
+    def act(self, observation, deterministic: bool = True) -> np.ndarray:
+        """The action for ``observation`` (``[obs_dim]`` or a batch ``[B, obs_dim]``).
+
+        Deterministic ``tanh(mean)`` actions by default (the paper's deployment);
+        ``deterministic=False`` samples. The state advances by one step per call.
+        """
+        obs = torch.as_tensor(np.asarray(observation), dtype=torch.float32)
+        single = obs.ndim == 1
+        obs = obs.unsqueeze(0) if single else obs
+        if obs.ndim != 2 or obs.shape[-1] != self.spec.observation_dim:
+            raise ValueError(
+                f"observation must be [{self.spec.observation_dim}] or "
+                f"[B, {self.spec.observation_dim}], got {tuple(np.shape(observation))}"
+            )
+        if self._state is None or self._state.batch_size[0] != obs.shape[0]:
+            if self._state is not None:
+                raise ValueError(
+                    f"batch of {obs.shape[0]} observations after {self._state.batch_size[0]} "
+                    "without reset(); call reset() to start new episodes"
+                )
+            self._state = self._initial_state(obs.shape[0])
+        td = self._state.clone(False)
+        td[K.OBSERVATION] = obs
+        mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+        with set_exploration_type(mode):
+            self.module(td)
+        action = td[K.ACTION]
+        self._state[K.PREV_ACTION] = action
+        self._state[K.IS_INIT] = torch.zeros_like(self._state[K.IS_INIT])
+        if self.hidden_key is not None:
+            self._state[self.hidden_key] = td[K.NEXT, self.hidden_key]
+        out = action.numpy()
+        return out[0] if single else out
+
+    def primers(self) -> Compose:
+        """The transforms a TorchRL env needs for :attr:`module`: ``is_init`` and zero states."""
+        return Compose(*self._primer_list())
+
+    def _primer_list(self) -> list:
+        specs = {K.PREV_ACTION: Unbounded((self.spec.action_dim,))}
+        if self.hidden_key is not None:
+            specs[self.hidden_key] = Unbounded(self.hidden_shape)
+        return [InitTracker(), TensorDictPrimer(**specs)]
+
+    def make_env(self, env_id: str | None = None, perturb=None, **kwargs) -> TransformedEnv:
+        """A TorchRL env (default: the training env) where :attr:`module` acts, optionally with
+        changed dynamics (``perturb="gravity:0.5"``, :mod:`torchrl_maple.envs.perturb`);
+        float64 MuJoCo observations are cast to float32 (``DoubleToFloat``)."""
+        from torchrl_maple.envs.perturb import PerturbedGymEnv
+
+        env_id = env_id or self.spec.env_id
+        if env_id is None:
+            raise ValueError("this policy does not know its env: pass env_id=...")
+        base = PerturbedGymEnv(env_id, perturb=perturb, **kwargs)
+        return TransformedEnv(base, Compose(DoubleToFloat(), *self._primer_list()))
+
+    def __repr__(self) -> str:
+        s = self.spec
+        return (
+            f"DeployedPolicy({s.algo}, env={s.env_id}, obs={s.observation_dim}, "
+            f"act={s.action_dim}, context={s.context_dim})"
+        )
+
+
+def policy_from_checkpoint(ckpt: PolicyCheckpoint) -> DeployedPolicy:
+    """Rebuild the networks of ``ckpt.spec`` and load the weights (clear error on mismatch)."""
+    extractor, actor = build_policy_modules(ckpt.spec)
+    _load(actor, ckpt.actor_state, "actor", ckpt)
+    if extractor is not None:
+        if ckpt.extractor_state is None:
+            raise PolicyLoadError(f"{ckpt.path!r} has no context extractor weights")
+        _load(extractor, ckpt.extractor_state, "context extractor", ckpt)
+    policy = DeployedPolicy(actor, extractor, ckpt.spec)
+    policy.source, policy.run_dir = ckpt.path, ckpt.run_dir
+    return policy
+
+
+def load_policy(path, *, env_id: str | None = None) -> DeployedPolicy:
+    """Load a run directory or a checkpoint file as a :class:`DeployedPolicy`.
+
+    Args:
+        path: a run directory of ``recipes/maple.py`` (any algo: MAPLE, MAPLE-200, MOPO) or a
+            checkpoint file; other formats through
+            :func:`~torchrl_maple.deploy.register_policy_reader`.
+        env_id: the env the policy was trained on, needed only when the checkpoint does not
+            say (a custom trainer without a run config).
+
+    The networks are rebuilt from the saved config and checked against the weights; a
+    checkpoint of another shape raises :class:`PolicyLoadError`.
+    """
+    return policy_from_checkpoint(read_checkpoint(path, env_id=env_id))

@@ -1,0 +1,217 @@
+"""What a saved run holds about its policy: find the checkpoint, read the policy's description.
+
+A deployed MAPLE policy is the context extractor ``phi_p`` (GRU -> ``z``) and the adaptable actor
+``pi(a | s, z)`` (paper Sec. 4.2); a MOPO policy is the actor alone. :class:`PolicySpec` says how
+to rebuild them: dims, widths, action bounds, env. It is read from the run's saved config
+(``run_config``, the recipe's hydra config) and cross-checked against the checkpoint's weights,
+so that a checkpoint of another shape fails with a clear error instead of loading wrongly.
+
+Other checkpoint formats (the baselines') plug in with :func:`register_policy_reader`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+
+MAPLE_FORMAT = "torchrl_maple.maple_checkpoint/1"
+CHECKPOINT_NAMES = ("checkpoints/checkpoint.pt", "checkpoint.pt")
+ACTOR_PREFIX = "sac.actor_network_params."
+EXTRACTOR_PREFIX = "policy_context."
+
+
+class PolicyLoadError(ValueError):
+    """A path that is not a loadable policy checkpoint, or one that does not fit its config."""
+
+
+@dataclass
+class PolicySpec:
+    """How to rebuild a deployed policy (all plain data, saved with exports)."""
+
+    algo: str
+    observation_dim: int
+    action_dim: int
+    actor_hidden: list[int]
+    action_low: list[float]
+    action_high: list[float]
+    context_dim: int | None = None
+    """``None``: no context extractor (MOPO's plain SAC actor)."""
+    hidden_size: int | None = None
+    env_id: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def recurrent(self) -> bool:
+        return self.context_dim is not None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class PolicyCheckpoint:
+    """A policy's spec and weights: ``actor`` (and ``extractor``) state dicts."""
+
+    spec: PolicySpec
+    actor_state: dict
+    extractor_state: dict | None
+    path: str
+    run_dir: str | None = None
+
+
+PolicyReader = Callable[[dict, str, "str | None"], PolicyCheckpoint]
+_READERS: dict[str, PolicyReader] = {}
+
+
+def register_policy_reader(fmt: str, reader: PolicyReader) -> None:
+    """Teach :func:`~torchrl_maple.load_policy` a checkpoint format.
+
+    ``reader(state, path, env_id) -> PolicyCheckpoint`` gets the loaded checkpoint dict (its
+    ``"format"`` is ``fmt``), its path and the env id the caller gave (or ``None``).
+    """
+    _READERS[fmt] = reader
+
+
+def find_checkpoint(path) -> tuple[str, str | None]:
+    """``(checkpoint file, run dir or None)`` for a run directory or a checkpoint file."""
+    path = Path(os.fspath(path))
+    if path.is_dir():
+        for name in CHECKPOINT_NAMES:
+            if (path / name).is_file():
+                return str(path / name), str(path)
+        raise PolicyLoadError(
+            f"no policy checkpoint in run directory {str(path)!r}: looked for "
+            f"{', '.join(CHECKPOINT_NAMES)}; pass a run dir of recipes/maple.py (trained with "
+            "checkpoints) or a checkpoint file"
+        )
+    if not path.is_file():
+        raise PolicyLoadError(
+            f"{str(path)!r} does not exist; pass a run directory or a checkpoint file"
+        )
+    return str(path), run_dir_of(path)
+
+
+def run_dir_of(file) -> str:
+    """The run directory of a checkpoint file: ``RUN/checkpoints/x.pt`` -> ``RUN``."""
+    path = Path(os.fspath(file))
+    return str(path.parent.parent if path.parent.name == "checkpoints" else path.parent)
+
+
+def read_checkpoint(path, env_id: str | None = None) -> PolicyCheckpoint:
+    """Load a checkpoint file or run dir and read its policy (dispatch on ``"format"``)."""
+    file, run_dir = find_checkpoint(path)
+    try:
+        state = torch.load(file, map_location="cpu", weights_only=False)
+    except Exception as err:  # noqa: BLE001 -- any unreadable file gets the same clear error
+        raise PolicyLoadError(f"cannot read {file!r} as a torch checkpoint: {err}") from None
+    fmt = state.get("format") if isinstance(state, dict) else None
+    reader = _READERS.get(fmt)
+    if reader is None:
+        known = ", ".join(sorted(_READERS))
+        hint = " (a world model, not a policy)" if "world_model" in str(fmt) else ""
+        raise PolicyLoadError(
+            f"{file!r} has format {fmt!r}{hint}, not a policy checkpoint; known formats: {known}"
+        )
+    out = reader(state, file, env_id)
+    out.run_dir = out.run_dir or run_dir
+    return out
+
+
+def run_summary(run_dir: str | None) -> dict:
+    """The run's ``summary.json`` (``{}`` if there is none)."""
+    if not run_dir:
+        return {}
+    path = Path(run_dir) / "summary.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _sub_state(state: dict, prefix: str) -> dict:
+    return {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
+
+
+def _linear_shapes(actor_state: dict) -> list[tuple[int, int]]:
+    weights = [v for k, v in actor_state.items() if k.endswith("weight")]
+    return [tuple(w.shape) for w in weights]
+
+
+def _env_id(state: dict, run_dir: str | None, env_id: str | None) -> str | None:
+    if env_id:
+        return env_id
+    cfg = state.get("run_config") or {}
+    dataset = cfg.get("dataset") or {}
+    for candidate in (
+        state.get("env_id"),
+        cfg.get("env_id"),
+        run_summary(run_dir).get("env_id"),
+        dataset.get("env_id"),
+        dataset.get("generate_env"),
+    ):
+        if candidate:
+            return str(candidate)
+    return None
+
+
+def _env_bounds(env_id: str) -> tuple[int, int, list[float], list[float]]:
+    import gymnasium as gym
+
+    from torchrl_maple.data import resolve_gym_id
+
+    env = gym.make(resolve_gym_id(env_id))
+    try:
+        obs_dim = int(env.observation_space.shape[0])
+        space = env.action_space
+        return obs_dim, int(space.shape[0]), space.low.tolist(), space.high.tolist()
+    finally:
+        env.close()
+
+
+def _maple_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckpoint:
+    """MAPLE / MOPO trainer checkpoints (``trainers/checkpoint.py``)."""
+    loss_state = state.get("loss")
+    if not isinstance(loss_state, dict):
+        raise PolicyLoadError(
+            f"{path!r} holds no 'loss' state dict; it is not a trainer checkpoint"
+        )
+    actor_state = _sub_state(loss_state, ACTOR_PREFIX)
+    extractor_state = _sub_state(loss_state, EXTRACTOR_PREFIX) or None
+    shapes = _linear_shapes(actor_state)
+    if not shapes:
+        raise PolicyLoadError(f"{path!r} holds no actor weights ({ACTOR_PREFIX}*)")
+    run_dir = run_dir_of(path)
+    algo_cfg = (state.get("run_config") or {}).get("algo") or {}
+    env = _env_id(state, run_dir, env_id)
+    if env is None:
+        raise PolicyLoadError(
+            f"{path!r} does not say which env it was trained on (no run config, no summary.json); "
+            "pass env_id=... (a gymnasium id such as 'HalfCheetah-v5')"
+        )
+    obs_dim, act_dim, low, high = _env_bounds(env)
+    ctx = hidden = None
+    if extractor_state is not None:
+        hidden = int(extractor_state["gru_module.gru.weight_hh_l0"].shape[1])
+        ctx = int(extractor_state["module.2.module.0.weight"].shape[0])
+    spec = PolicySpec(
+        algo=str(algo_cfg.get("name") or ("maple" if ctx else "mopo")),
+        observation_dim=obs_dim,
+        action_dim=act_dim,
+        actor_hidden=[int(h) for h in algo_cfg.get("actor_hidden") or [s[0] for s in shapes[:-1]]],
+        action_low=low,
+        action_high=high,
+        context_dim=int(algo_cfg["context_dim"]) if algo_cfg.get("context") else ctx,
+        hidden_size=int(algo_cfg["hidden_size"]) if algo_cfg.get("context") else hidden,
+        env_id=env,
+    )
+    if algo_cfg and bool(algo_cfg.get("context")) != (extractor_state is not None):
+        raise PolicyLoadError(
+            f"{path!r}: its config says context={algo_cfg.get('context')} but the weights "
+            f"{'have' if extractor_state else 'lack'} a context extractor"
+        )
+    return PolicyCheckpoint(spec, actor_state, extractor_state, path, run_dir)
+
+
+register_policy_reader(MAPLE_FORMAT, _maple_reader)

@@ -1,0 +1,230 @@
+"""Changed-dynamics MuJoCo envs for the deployment test of paper Sec. 6.4 (Table 5).
+
+MAPLE claims that its adaptable policy survives dynamics the offline data never saw. The paper
+tests this by scaling a physical parameter of the original env by 50 % up or down: the density of
+Walker2d, the gravity of HalfCheetah, the friction of Hopper. Here a *perturbation* is a list of
+``field:factor`` terms applied to the MuJoCo model of a gymnasium env right after it is made:
+
+* ``gravity:F`` -- ``model.opt.gravity *= F``;
+* ``mass:F`` -- the paper's "density": every ``model.body_mass`` *and* ``model.body_inertia``
+  scaled by ``F`` together (the same shapes made of a denser material); MuJoCo's derived
+  constants (subtree masses, inverse weights) are recomputed with ``mj_setConst``;
+* ``friction:F`` -- every ``model.geom_friction`` (sliding, torsional, rolling) scaled by ``F``;
+  MuJoCo combines two geoms' friction with a max, so every contact's friction scales by ``F``.
+
+Specs compose: ``"gravity:0.5,friction:1.5"``, ``["gravity:0.5", "friction:1.5"]`` or
+``{"gravity": 0.5}``. The same spec gives a gymnasium env (:func:`make_perturbed_env`), a
+picklable factory (:func:`perturbed_env_factory`), a registered gymnasium id usable wherever an
+env id is (:func:`register_perturbed_env`) and a TorchRL env (:class:`PerturbedGymEnv`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import re
+from collections.abc import Callable, Iterable, Mapping
+
+import numpy as np
+from torchrl.envs.libs.gym import GymEnv
+
+PERTURB_FIELDS: dict[str, tuple[str, ...]] = {
+    "gravity": ("opt.gravity",),
+    "mass": ("body_mass", "body_inertia"),
+    "friction": ("geom_friction",),
+}
+"""perturbation name -> the MuJoCo model fields it scales."""
+
+_TERM = re.compile(r"^\s*([A-Za-z_]+)\s*[:=]\s*([^\s,]+)\s*$")
+
+
+class PerturbationError(ValueError):
+    """A perturbation spec that cannot be applied (unknown field, bad factor, malformed)."""
+
+
+def _bad(spec, why: str) -> PerturbationError:
+    known = ", ".join(PERTURB_FIELDS)
+    return PerturbationError(
+        f"bad perturbation {spec!r}: {why}; write terms 'field:factor' with field in ({known}) "
+        "and a positive factor, e.g. 'gravity:0.5' or '[mass:1.5,friction:0.5]'"
+    )
+
+
+def _factor(spec, name: str, value) -> float:
+    try:
+        factor = float(value)
+    except (TypeError, ValueError):
+        raise _bad(spec, f"the factor of {name!r} is {value!r}, not a number") from None
+    if not math.isfinite(factor) or factor <= 0:
+        raise _bad(spec, f"the factor of {name!r} must be finite and > 0, got {value!r}")
+    return factor
+
+
+def _terms(spec) -> list:
+    if isinstance(spec, Mapping):
+        return list(spec.items())
+    if isinstance(spec, str):
+        text = spec.strip().strip("[]").strip()
+        return [t for t in text.split(",") if t.strip()] if text else []
+    if isinstance(spec, Iterable):
+        return [t for item in spec for t in _terms(item)]
+    raise _bad(spec, f"a {type(spec).__name__} is not a spec")
+
+
+def parse_perturbation(spec) -> dict[str, float]:
+    """``"gravity:0.5,friction:1.5"`` (or a list or dict of such terms) -> ``{field: factor}``.
+
+    ``None``, ``""``, ``"none"`` and ``[]`` mean no change (``{}``). A field named twice, an
+    unknown field, a malformed term or a non-positive factor raise :class:`PerturbationError`.
+
+    Examples:
+        >>> parse_perturbation("[gravity:0.5, friction:1.5]")
+        {'gravity': 0.5, 'friction': 1.5}
+        >>> parse_perturbation({"mass": 2})
+        {'mass': 2.0}
+    """
+    if spec is None or (isinstance(spec, str) and spec.strip().lower() in ("", "none", "null")):
+        return {}
+    out: dict[str, float] = {}
+    for term in _terms(spec):
+        if isinstance(term, tuple):
+            name, value = term
+        else:
+            match = _TERM.match(str(term))
+            if match is None:
+                raise _bad(spec, f"the term {term!r} is not 'field:factor'")
+            name, value = match.groups()
+        name = str(name).strip().lower()
+        if name not in PERTURB_FIELDS:
+            raise _bad(spec, f"unknown field {name!r}")
+        if name in out:
+            raise _bad(spec, f"{name!r} is given twice")
+        out[name] = _factor(spec, name, value)
+    return out
+
+
+def perturbation_name(spec) -> str:
+    """A file-name-safe name of a spec: ``"gravity0.5_friction1.5"``, or ``"original"``."""
+    terms = parse_perturbation(spec)
+    return "_".join(f"{k}{v:g}" for k, v in terms.items()) or "original"
+
+
+def apply_perturbation(model, spec, data=None) -> dict[str, float]:
+    """Scale the fields of a ``mujoco.MjModel`` in place; returns the parsed spec.
+
+    ``data`` (the env's ``MjData``) is needed for ``mass``: MuJoCo's derived constants are
+    recomputed with ``mujoco.mj_setConst(model, data)``.
+    """
+    terms = parse_perturbation(spec)
+    if "gravity" in terms:
+        model.opt.gravity[:] = np.asarray(model.opt.gravity) * terms["gravity"]
+    if "mass" in terms:
+        import mujoco
+
+        model.body_mass[:] = model.body_mass * terms["mass"]
+        model.body_inertia[:] = model.body_inertia * terms["mass"]
+        if data is None:
+            data = mujoco.MjData(model)
+        mujoco.mj_setConst(model, data)
+    if "friction" in terms:
+        model.geom_friction[:] = model.geom_friction * terms["friction"]
+    return terms
+
+
+def _mujoco_parts(env, env_id: str):
+    base = env.unwrapped
+    model, data = getattr(base, "model", None), getattr(base, "data", None)
+    if model is None or not hasattr(model, "opt"):
+        env.close()
+        raise PerturbationError(
+            f"env {env_id!r} has no MuJoCo model (env.unwrapped.model): perturbations apply "
+            "only to MuJoCo envs such as 'Hopper-v5'"
+        )
+    return model, data
+
+
+def make_perturbed_env(env_id: str, perturb=None, **make_kwargs):
+    """``gymnasium.make(env_id, **make_kwargs)`` with its MuJoCo model perturbed by ``perturb``.
+
+    The spec is checked before the env is made. The env carries the parsed spec as
+    ``env.unwrapped.perturbation``.
+
+    Examples:
+        >>> env = make_perturbed_env("Hopper-v5", "friction:0.5")
+        >>> float(env.unwrapped.model.geom_friction[0, 0])
+        0.5
+        >>> env.close()
+    """
+    import gymnasium as gym
+
+    from torchrl_maple.data import resolve_gym_id
+
+    terms = parse_perturbation(perturb)
+    env = gym.make(resolve_gym_id(env_id), **make_kwargs)
+    _perturb(env, env_id, terms)
+    return env
+
+
+def _perturb(env, env_id: str, terms: dict[str, float]) -> None:
+    if terms:  # an unperturbed env may be any env
+        model, data = _mujoco_parts(env, env_id)
+        apply_perturbation(model, terms, data)
+    env.unwrapped.perturbation = terms
+
+
+def perturbed_env_factory(env_id: str, perturb=None, **make_kwargs) -> Callable:
+    """A picklable zero-argument factory of :func:`make_perturbed_env` (spec checked now)."""
+    parse_perturbation(perturb)
+    return functools.partial(make_perturbed_env, env_id, perturb, **make_kwargs)
+
+
+def register_perturbed_env(env_id: str, perturb=None) -> str:
+    """Register the perturbed env with gymnasium and return its id.
+
+    The id is ``"torchrl_maple/<Env>-<name>-v<k>"`` (``torchrl_maple/Hopper-friction0.5-v5``), so
+    that code taking a gymnasium id (``gym.make_vec``, ``evaluate_policy``, ``GymEnv``) deploys
+    in the changed dynamics, and the env family (for D4RL scores) is still ``hopper``. Without a
+    perturbation the original id is returned.
+    """
+    import gymnasium as gym
+
+    from torchrl_maple.data import resolve_gym_id
+
+    terms = parse_perturbation(perturb)
+    gym_id = resolve_gym_id(env_id)
+    if not terms:
+        return gym_id
+    spec = gym.spec(gym_id)
+    new_id = f"torchrl_maple/{spec.name}-{perturbation_name(terms)}-v{spec.version or 0}"
+    if new_id not in gym.envs.registry:
+        gym.register(
+            new_id,
+            entry_point=_perturbed_entry,
+            max_episode_steps=spec.max_episode_steps,
+            kwargs={"base_id": gym_id, "perturb": dict(terms)},
+        )
+    return new_id
+
+
+def _perturbed_entry(base_id: str, perturb: dict, **kwargs):
+    """gymnasium entry point: the base env (unwrapped of its TimeLimit) perturbed."""
+    return make_perturbed_env(base_id, perturb, max_episode_steps=None, **kwargs).unwrapped
+
+
+class PerturbedGymEnv(GymEnv):
+    """TorchRL's :class:`~torchrl.envs.GymEnv` of a perturbed MuJoCo env.
+
+    Examples:
+        >>> env = PerturbedGymEnv("HalfCheetah-v5", perturb="gravity:1.5")
+        >>> env.rollout(3)["next", "reward"].shape
+        torch.Size([3, 1])
+    """
+
+    def __init__(self, env_name: str, perturb=None, **kwargs):
+        self.perturbation = parse_perturbation(perturb)
+        super().__init__(env_name, **kwargs)
+
+    def _build_env(self, env_name: str, **kwargs):
+        env = super()._build_env(env_name, **kwargs)
+        _perturb(env, env_name, self.perturbation)
+        return env
