@@ -21,31 +21,18 @@ import time
 
 import torch
 from tensordict import TensorDict
-from tensordict.nn import TensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_maple.data import collect_dataset
-from torchrl_maple.envs import EnsembleModelEnv, imagine
-from torchrl_maple.modules import ContextExtractor, GaussianEnsemble, make_actor, make_critic
-from torchrl_maple.objectives import SequenceSACLoss
+from torchrl_maple.envs import imagine, make_model_env
+from torchrl_maple.modules import GaussianEnsemble
+from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss
 
 DO, DA = 17, 6
 
 
 def make_loss(recurrent: bool) -> SequenceSACLoss:
-    ctx = 16 if recurrent else None
-    extractors = ()
-    if recurrent:
-        extractors = (
-            ContextExtractor(DO, DA),
-            ContextExtractor(DO, DA, hidden_key="value_hidden", context_key="value_context"),
-        )
-    return SequenceSACLoss(
-        make_actor(DO, DA, context_dim=ctx),
-        make_critic(DO, DA, context_dim=ctx),
-        *extractors,
-        action_dim=DA,
-    )
+    return make_maple_loss(DO, DA, context=recurrent)
 
 
 def fake_segments(b: int, t: int) -> TensorDict:
@@ -93,17 +80,15 @@ def time_grad_step(recurrent: bool, steps: int) -> float:
 def time_rollout(starts: int, members: int, horizon: int = 10) -> dict:
     data = collect_dataset("HalfCheetah-v5", 2000, seed=0, progress=False)
     model = GaussianEnsemble(DO, DA, num_members=members, stats=data.stats)
-    env = EnsembleModelEnv(model, stats=data.stats, termination="halfcheetah")
-    phi = ContextExtractor(DO, DA)
-    policy = TensorDictSequential(phi, make_actor(DO, DA))
-    idx = torch.randint(len(data), (starts,))
-    start = data.data[idx].select("observation", "prev_action")
-    start["policy_hidden"] = torch.zeros(starts, 1, 128)
-    start["is_init"] = torch.zeros(starts, 1, dtype=torch.bool)
+    loss = make_loss(True)
+    env = make_model_env(model, data, batch_size=starts, recurrent_states=loss.recurrent_states)
+    warm = make_model_env(model, data, batch_size=1000, recurrent_states=loss.recurrent_states)
+    policy = loss.policy
+    env.set_seed(0)
     with set_exploration_type(ExplorationType.RANDOM):
-        imagine(env, start[:1000], policy, horizon)  # warm-up
+        imagine(warm, None, policy, horizon)  # warm-up
         t0, c0 = time.perf_counter(), time.process_time()
-        traj = imagine(env, start, policy, horizon)
+        traj = imagine(env, None, policy, horizon)
         seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     assert traj.shape == (starts, horizon)
     return {

@@ -32,7 +32,6 @@ from utils import make_logger, make_trainer, make_world_model  # noqa: E402
 from torchrl_maple.data import collect_dataset, read_d4rl  # noqa: E402
 from torchrl_maple.evaluation import safe_normalized_score  # noqa: E402
 from torchrl_maple.io import atomic_write_json
-from torchrl_maple.trainers import UncertaintyPenalty  # noqa: E402
 
 CONFIG_DIR = str(Path(__file__).resolve().parent / "config")
 ENV_ID = "HalfCheetah-v5"
@@ -101,7 +100,7 @@ def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
     trainer = make_trainer(cfg, dataset, model, ENV_ID, str(run_dir), logger=logger)
     summary = trainer.train()
     summary["H"] = trainer.config.horizon
-    summary["lambda"] = trainer.get_hook(UncertaintyPenalty).coef
+    summary["lambda"] = trainer.model_env.penalty_coef
     return summary
 
 

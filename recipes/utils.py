@@ -22,9 +22,8 @@ from train_world_model import (  # noqa: E402
 )
 
 from torchrl_maple.data import OfflineDataset, env_family, resolve_gym_id  # noqa: E402
-from torchrl_maple.envs import EnsembleModelEnv  # noqa: E402
-from torchrl_maple.modules import ContextExtractor, make_actor, make_critic  # noqa: E402
-from torchrl_maple.objectives import SequenceSACLoss  # noqa: E402
+from torchrl_maple.envs import env_action_bounds, make_model_env  # noqa: E402
+from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss  # noqa: E402
 from torchrl_maple.trainers import (  # noqa: E402
     Checkpointing,
     Evaluation,
@@ -32,8 +31,6 @@ from torchrl_maple.trainers import (  # noqa: E402
     LogMetrics,
     MapleConfig,
     MapleTrainer,
-    TerminationRule,
-    UncertaintyPenalty,
 )
 
 __all__ = [
@@ -44,7 +41,6 @@ __all__ = [
     "resolve_env_id",
     "resolve_algo",
     "make_logger",
-    "action_bounds",
 ]
 log = logging.getLogger(__name__)
 QUALITIES = ("medium-expert", "medium-replay", "random", "medium", "expert")
@@ -93,65 +89,38 @@ def resolve_algo(algo: DictConfig, env_id: str, dataset: OfflineDataset) -> Dict
     return algo
 
 
-def action_bounds(env_id: str) -> tuple[float, float]:
-    import gymnasium as gym
-
-    env = gym.make(env_id)
-    try:
-        low, high = env.action_space.low, env.action_space.high
-    finally:
-        env.close()
-    return float(low.min()), float(high.max())
-
-
 def make_loss(
     algo: DictConfig, trainer: DictConfig, obs_dim: int, act_dim: int, bounds: tuple[float, float]
 ) -> SequenceSACLoss:
-    ctx = algo.context_dim if algo.context else None
-    actor = make_actor(
+    return make_maple_loss(
         obs_dim,
         act_dim,
-        context_dim=ctx,
-        hidden=list(algo.actor_hidden),
+        context=bool(algo.context),
+        hidden_size=algo.hidden_size,
+        context_dim=algo.context_dim,
+        actor_hidden=list(algo.actor_hidden),
+        critic_hidden=list(algo.critic_hidden),
         action_low=bounds[0],
         action_high=bounds[1],
-    )
-    critic = make_critic(obs_dim, act_dim, context_dim=ctx, hidden=list(algo.critic_hidden))
-    extractors = ()
-    if algo.context:
-        extractors = (
-            ContextExtractor(obs_dim, act_dim, hidden_size=algo.hidden_size, context_dim=ctx),
-            ContextExtractor(
-                obs_dim,
-                act_dim,
-                hidden_size=algo.hidden_size,
-                context_dim=ctx,
-                hidden_key="value_hidden",
-                context_key="value_context",
-            ),
-        )
-    return SequenceSACLoss(
-        actor,
-        critic,
-        *extractors,
-        action_dim=act_dim,
         gamma=trainer.gamma,
         alpha_init=trainer.alpha_init,
         target_entropy=trainer.target_entropy,
     )
 
 
-def make_model_env(algo: DictConfig, model, dataset: OfflineDataset, bounds, device="cpu"):
-    """The model env computes the raw penalty; :class:`UncertaintyPenalty` applies lambda."""
-    return EnsembleModelEnv(
+def make_env(algo: DictConfig, model, dataset, loss, env_id: str, batch_size: int, device="cpu"):
+    """The model env owns lambda, the clip of U, the termination rule and the state bounds."""
+    return make_model_env(
         model,
-        stats=dataset.stats,
-        termination="none",
-        penalty_coef=0.0,
-        penalty_clip=None,
+        dataset,
+        batch_size=batch_size,
+        recurrent_states=loss.recurrent_states,
+        termination=algo.termination or env_id,
+        penalty_coef=algo.penalty_coef,
+        penalty_clip=algo.penalty_clip,
         penalty_over=algo.penalty_over,
         member_choice=algo.member_choice,
-        action_bounds=bounds,
+        action_bounds=env_action_bounds(env_id),
         device=device,
     )
 
@@ -177,7 +146,7 @@ def make_trainer(
 ) -> MapleTrainer:
     """The trainer of ``cfg.algo`` with the standard hooks, wired from the config groups."""
     algo, tcfg = resolve_algo(cfg.algo, env_id, dataset), cfg.trainer
-    bounds = action_bounds(env_id)
+    bounds = env_action_bounds(env_id)
     torch.manual_seed(int(cfg.seed))
     loss = make_loss(algo, tcfg, dataset.observation_dim, dataset.action_dim, bounds)
     config = MapleConfig(
@@ -195,10 +164,10 @@ def make_trainer(
         epochs=tcfg.epochs,
         seed=int(cfg.seed),
     )
-    env = make_model_env(algo, model, dataset, bounds, cfg.get("device", "cpu"))
+    env = make_env(
+        algo, model, dataset, loss, env_id, tcfg.rollout_batch_size, cfg.get("device", "cpu")
+    )
     hooks = [
-        UncertaintyPenalty(algo.penalty_coef, algo.penalty_clip),
-        TerminationRule(algo.termination or env_id),
         HiddenStateRefresh(tcfg.refresh_every),
         Evaluation(
             env_id,

@@ -11,17 +11,10 @@ from __future__ import annotations
 import torch
 
 from torchrl_maple.data import collect_dataset
-from torchrl_maple.envs import EnsembleModelEnv, register_termination
+from torchrl_maple.envs import make_model_env, register_termination
 from torchrl_maple.evaluation import evaluate_policy
-from torchrl_maple.modules import ContextExtractor, make_actor, make_critic
-from torchrl_maple.objectives import SequenceSACLoss
-from torchrl_maple.trainers import (
-    Evaluation,
-    HiddenStateRefresh,
-    MapleConfig,
-    MapleTrainer,
-    UncertaintyPenalty,
-)
+from torchrl_maple.objectives import make_maple_loss
+from torchrl_maple.trainers import Evaluation, HiddenStateRefresh, MapleConfig, MapleTrainer
 from torchrl_maple.trainers.world_model import train_world_model
 
 
@@ -44,25 +37,25 @@ def test_maple_beats_behaviour_and_initial_policy():
         progress=False,
         seed=0,
     )
-    env = EnsembleModelEnv(
-        model,
-        stats=dataset.stats,
-        termination="invertedpendulum",
-        penalty_coef=0.0,
-        penalty_clip=None,
-        action_bounds=(-3.0, 3.0),
-    )
     torch.manual_seed(0)
-    phi_p = ContextExtractor(4, 1, hidden_size=32, context_dim=8)
-    phi_v = ContextExtractor(
-        4, 1, hidden_size=32, context_dim=8, hidden_key="value_hidden", context_key="value_context"
+    loss = make_maple_loss(
+        4,
+        1,
+        hidden_size=32,
+        context_dim=8,
+        actor_hidden=(64, 64),
+        critic_hidden=(64, 64),
+        action_low=-3.0,
+        action_high=3.0,
     )
-    loss = SequenceSACLoss(
-        make_actor(4, 1, context_dim=8, hidden=(64, 64), action_low=-3.0, action_high=3.0),
-        make_critic(4, 1, context_dim=8, hidden=(64, 64)),
-        phi_p,
-        phi_v,
-        action_dim=1,
+    env = make_model_env(
+        model,
+        dataset,
+        batch_size=1000,
+        recurrent_states=loss.recurrent_states,
+        termination="invertedpendulum",
+        penalty_coef=0.25,
+        penalty_clip=40.0,
     )
     config = MapleConfig(
         horizon=10,
@@ -79,7 +72,6 @@ def test_maple_beats_behaviour_and_initial_policy():
         config,
         progress=False,
         hooks=[
-            UncertaintyPenalty(0.25, 40.0),
             HiddenStateRefresh(4),
             Evaluation("InvertedPendulum-v5", episodes=5, every=8),
         ],

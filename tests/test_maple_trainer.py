@@ -10,17 +10,15 @@ import torch
 from tensordict import TensorDict
 
 from torchrl_maple.data import collect_dataset
-from torchrl_maple.envs import EnsembleModelEnv
-from torchrl_maple.modules import ContextExtractor, make_actor, make_critic
-from torchrl_maple.objectives import SequenceSACLoss
+from torchrl_maple.envs import make_model_env
+from torchrl_maple.modules import ContextExtractor
+from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import (
     Checkpointing,
     HiddenStateRefresh,
     LogMetrics,
     MapleConfig,
     MapleTrainer,
-    TerminationRule,
-    UncertaintyPenalty,
     load_checkpoint,
     offline_hidden_states,
     save_checkpoint,
@@ -39,39 +37,41 @@ def pendulum():
     return dataset, model
 
 
-def _trainer(pendulum, *, recurrent=True, hooks=(), seed=0, real_ratio=0.25, epochs=3, **kw):
+def _trainer(
+    pendulum,
+    *,
+    recurrent=True,
+    hooks=(),
+    seed=0,
+    real_ratio=0.25,
+    epochs=3,
+    termination="none",
+    **kw,
+):
     dataset, model = pendulum
+    torch.manual_seed(seed)
+    loss = make_maple_loss(
+        3,
+        1,
+        context=recurrent,
+        hidden_size=HID,
+        context_dim=4,
+        actor_hidden=(32,),
+        critic_hidden=(32,),
+        action_low=-2.0,
+        action_high=2.0,
+    )
     env = None
     if real_ratio < 1.0:
-        env = EnsembleModelEnv(
+        env = make_model_env(
             model,
-            stats=dataset.stats,
-            termination="none",
-            penalty_coef=0.0,
-            penalty_clip=None,
-            action_bounds=(-2.0, 2.0),
+            dataset,
+            batch_size=40,
+            recurrent_states=loss.recurrent_states,
+            termination=termination,
+            penalty_coef=0.25,
+            penalty_clip=40.0,
         )
-    torch.manual_seed(seed)
-    ctx = 4 if recurrent else None
-    extractors = ()
-    if recurrent:
-        extractors = (
-            ContextExtractor(3, 1, hidden_size=HID, context_dim=4),
-            ContextExtractor(
-                3,
-                1,
-                hidden_size=HID,
-                context_dim=4,
-                hidden_key="value_hidden",
-                context_key="value_context",
-            ),
-        )
-    loss = SequenceSACLoss(
-        make_actor(3, 1, context_dim=ctx, hidden=(32,), action_low=-2.0, action_high=2.0),
-        make_critic(3, 1, context_dim=ctx, hidden=(32,)),
-        *extractors,
-        action_dim=1,
-    )
     config = MapleConfig(
         horizon=4,
         rollout_batch_size=40,
@@ -124,54 +124,16 @@ def test_batches_mix_real_and_model_segments(pendulum):
     assert mopo.sample_batch().shape == (8, 1)
 
 
-def test_penalty_hook_matches_hand_computation():
-    hook = UncertaintyPenalty(coef=0.5, clip=3.0)
-    rollout = TensorDict(
-        {
-            "valid": torch.tensor([[True, False]]),
-            "next": {
-                "raw_reward": torch.tensor([[[1.0], [2.0]]]),
-                "penalty": torch.tensor([[[5.0], [1.0]]]),
-                "reward": torch.zeros(1, 2, 1),
-            },
-        },
-        [1, 2],
+def test_rollout_round_before_train_uses_the_env_termination(pendulum):
+    # the env alone owns termination: a rule ending every step holds before train() too
+    trainer = _trainer(pendulum, termination=lambda o, a, n: torch.ones(n.shape[0], 1, dtype=bool))
+    rollout = trainer.rollout_round()
+    assert rollout["valid"][:, 0].all() and not rollout["valid"][:, 1:].any()
+    assert len(trainer.model_pool) == 40
+    penalty = rollout["next", "penalty"]
+    torch.testing.assert_close(
+        rollout["next", "reward"], rollout["next", "raw_reward"] - 0.25 * penalty.clamp(0, 40)
     )
-    out = hook.post_rollout(None, rollout)
-    torch.testing.assert_close(out["next", "reward"], torch.tensor([[[1.0 - 1.5], [2.0 - 0.5]]]))
-    metrics = {}
-    hook.post_epoch(None, metrics)
-    assert metrics["rollout/penalty"] == pytest.approx(3.0)  # the valid step only, clipped
-    with pytest.raises(ValueError, match="penalty"):
-        UncertaintyPenalty(coef=-1.0)
-
-
-def test_hooks_compose_order_and_removal(pendulum):
-    calls = []
-
-    class Spy:
-        priority = 1
-
-        def pre_epoch(self, trainer):
-            calls.append(("pre", trainer.epoch))
-
-        def post_rollout(self, trainer, rollout):
-            calls.append(("rollout", rollout.shape[0]))
-            return rollout
-
-    rule = TerminationRule(lambda o, a, n: n[..., 0] > 10.0, clip_bounds=(-5.0, 5.0))
-    trainer = _trainer(pendulum, hooks=[UncertaintyPenalty(), rule, Spy()], epochs=2)
-    assert [type(h).__name__ for h in trainer.hooks] == [
-        "Spy",
-        "TerminationRule",
-        "UncertaintyPenalty",
-    ]
-    trainer.remove_hook(UncertaintyPenalty)
-    summary = trainer.train()
-    assert calls == [("pre", 0), ("rollout", 40), ("pre", 1), ("rollout", 40)]
-    assert trainer.model_env.termination_fn is rule.fn
-    assert float(trainer.model_env.obs_high.max()) == 5.0
-    assert summary["epochs"] == 2
 
 
 def test_offline_only_and_bad_config(pendulum):

@@ -8,9 +8,17 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torch.nn import functional as F
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration_type
 
-from torchrl_maple.data import DatasetStats
-from torchrl_maple.envs import EnsembleModelEnv, get_termination, imagine, register_termination
+from torchrl_maple.data import DatasetStats, collect_dataset
+from torchrl_maple.envs import (
+    EnsembleModelEnv,
+    get_termination,
+    imagine,
+    make_model_env,
+    register_termination,
+)
 from torchrl_maple.envs.model_env import default_clip_bounds
 from torchrl_maple.modules import ContextExtractor, GaussianEnsemble
 
@@ -99,7 +107,7 @@ def test_penalty_and_rewards_equal_hand_computation():
                 penalty_clip=clip,
                 penalty_over=over,
             )
-            env.set_seed_generator(7)
+            env.set_seed(7)
             td = env.reset(_start())
             td["action"] = torch.zeros(6, DA)
             nxt = env.step(td)["next"]
@@ -120,7 +128,7 @@ def test_penalty_and_rewards_equal_hand_computation():
 
 def test_rollout_keeps_model_index_fixed_and_drawn_from_elites():
     env = EnsembleModelEnv(constant_model(), stats=_stats(), termination="none")
-    env.set_seed_generator(0)
+    env.set_seed(0)
     traj = imagine(env, _start(200), None, horizon=5)
     idx = traj["model_index"]
     assert (idx == idx[:, :1]).all()
@@ -209,7 +217,9 @@ def test_recurrent_policy_state_and_extra_keys_are_carried():
     torch.testing.assert_close(traj["prev_action"][:, 0], start["prev_action"])
     torch.testing.assert_close(traj["prev_action"][:, 1:], traj["action"][:, :-1])
     assert not traj["is_init"].any()
-    assert "penalty" not in traj.keys() and traj["next", "penalty"].shape == (5, 4, 1)
+    # the per-step penalty is an observation-spec key: zero at reset, then carried by step_mdp
+    assert traj["next", "penalty"].shape == (5, 4, 1) and (traj["penalty"][:, 0] == 0).all()
+    torch.testing.assert_close(traj["penalty"][:, 1:], traj["next", "penalty"][:, :-1])
 
 
 @pytest.mark.parametrize("n", [1, 20000])
@@ -244,3 +254,103 @@ def test_soft_bound_hand_formula_is_the_one_used():
     torch.testing.assert_close(
         model.bound_logvar(lv.view(1, 1, 1).expand(1, 1, DO + 1))[0, 0, 0], hand[0]
     )
+
+
+def _pool(m=50, hid=8):
+    """Start states whose stored recurrent state encodes the row: ``h[i] = obs[i, 0]``."""
+    g = torch.Generator().manual_seed(0)
+    obs = torch.randn(m, DO, generator=g)
+    prev = torch.rand(m, DA, generator=g)
+    hidden = obs[:, :1].unsqueeze(-1).expand(m, 1, hid).clone()
+    return TensorDict({"observation": obs, "prev_action": prev, "policy_hidden": hidden}, [m])
+
+
+def _batched_env(n=7, hid=8, **kw):
+    states = {"policy_hidden": (1, hid), "value_hidden": (1, 3)}
+    return EnsembleModelEnv(
+        constant_model(),
+        stats=_stats(-5.0, 5.0),
+        termination="none",
+        start_states=_pool(hid=hid),
+        batch_size=n,
+        recurrent_states=states,
+        **kw,
+    )
+
+
+@pytest.mark.parametrize("member_choice", ["trajectory", "step"])
+def test_specs_pass_and_reset_alone_draws_stored_starts(member_choice):
+    env = _batched_env(member_choice=member_choice)
+    check_env_specs(env)
+    env.set_seed(3)
+    td = env.reset()
+    assert td.batch_size == (7,) and not td["is_init"].any()
+    pool = env.start_states
+    rows = [int((pool["observation"] == o).all(-1).nonzero()) for o in td["observation"]]
+    torch.testing.assert_close(td["prev_action"], pool["prev_action"][rows])
+    torch.testing.assert_close(td["policy_hidden"], pool["policy_hidden"][rows])
+    assert (td["value_hidden"] == 0).all()  # declared, not set yet: zero
+    env.set_start_states("value_hidden", torch.ones(50, 1, 3))
+    assert (env.reset()["value_hidden"] == 1).all()
+    with pytest.raises(ValueError, match=r"\(50, 1, 3\)"):
+        env.set_start_states("value_hidden", torch.ones(50, 3))
+    with pytest.raises(KeyError, match="recurrent"):
+        env.set_start_states("other_hidden", torch.ones(50, 1, 3))
+
+
+def test_set_seed_fixes_starts_members_and_noise():
+    def run(seed):
+        env = _batched_env(n=20)
+        env.set_seed(seed)
+        return imagine(env, None, None, horizon=3)
+
+    a, b, c = run(1), run(1), run(2)
+    for key in ["observation", "model_index", ("next", "raw_reward")]:
+        torch.testing.assert_close(a[key], b[key])
+    assert not torch.equal(a["observation"][:, 0], c["observation"][:, 0])
+
+
+def test_collector_keeps_the_stored_recurrent_start_states():
+    env = _batched_env(n=30, hid=8)
+    env.set_seed(0)
+    policy = _gru_policy(hidden=8)
+    collector = Collector(
+        env, policy, frames_per_batch=30 * 4, total_frames=240, reset_at_each_iter=True
+    )
+    with set_exploration_type(ExplorationType.RANDOM):
+        batches = list(collector)
+    collector.shutdown()
+    for batch in batches:
+        assert batch.shape == (30, 4)
+        # the first step's state is the stored one (h = obs[:, 0]), never zeroed by a primer
+        first = batch["policy_hidden"][:, 0]
+        torch.testing.assert_close(first, batch["observation"][:, 0, :1, None].expand(30, 1, 8))
+        assert first.abs().sum() > 0 and not batch["is_init"].any()
+        # then the policy's GRU carries it; the critics' state is carried unchanged
+        torch.testing.assert_close(
+            batch["policy_hidden"][:, 1:], batch["next", "policy_hidden"][:, :-1]
+        )
+        assert (batch["value_hidden"] == 0).all()
+    assert not torch.equal(batches[0]["observation"][:, 0], batches[1]["observation"][:, 0])
+
+
+def test_make_model_env_from_a_model_or_a_saved_file(tmp_path):
+    from torchrl_maple.trainers.world_model_io import save_world_model
+
+    ds = collect_dataset("Pendulum-v1", 300, seed=0, progress=False)
+    model = GaussianEnsemble(3, 1, num_members=3, num_elites=2, hidden=8, layers=1, stats=ds.stats)
+    path = save_world_model(tmp_path / "wm.pt", model, ds)
+    for source in (model, path):
+        env = make_model_env(source, ds, batch_size=6, termination="none", penalty_coef=0.5)
+        check_env_specs(env)
+        assert env.batch_size == (6,) and env.penalty_coef == 0.5
+        assert env.action_spec.space.high.max().item() == 2.0  # Pendulum's bounds
+    with pytest.raises(TypeError, match="OfflineDataset"):
+        make_model_env(model, ds.data, batch_size=6)
+    with pytest.raises(ValueError, match="batch_size"):
+        make_model_env(model, ds, batch_size=0, termination="none")
+    ds.metadata.pop("env_id", None)
+    with pytest.raises(ValueError, match="termination="):
+        make_model_env(model, ds, batch_size=6)
+    with pytest.raises(ValueError, match="start_states"):
+        EnsembleModelEnv(model, stats=ds.stats, termination="none").reset()

@@ -8,6 +8,7 @@ from tensordict import TensorDict
 
 from torchrl_maple.modules.actor_critic import make_actor, make_critic
 from torchrl_maple.modules.context import ContextExtractor
+from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss, sequence_contexts
 
 DO, DA, HID, CTX = 4, 2, 16, 3
@@ -15,28 +16,14 @@ DO, DA, HID, CTX = 4, 2, 16, 3
 
 def _loss(recurrent=True, gamma=0.9):
     torch.manual_seed(0)
-    if not recurrent:
-        return SequenceSACLoss(
-            make_actor(DO, DA, context_dim=None, hidden=(32, 32)),
-            make_critic(DO, DA, context_dim=None, hidden=(32, 32)),
-            action_dim=DA,
-            gamma=gamma,
-        )
-    pc = ContextExtractor(DO, DA, hidden_size=HID, context_dim=CTX)
-    vc = ContextExtractor(
+    return make_maple_loss(
         DO,
         DA,
+        context=recurrent,
         hidden_size=HID,
         context_dim=CTX,
-        hidden_key="value_hidden",
-        context_key="value_context",
-    )
-    return SequenceSACLoss(
-        make_actor(DO, DA, context_dim=CTX, hidden=(32, 32)),
-        make_critic(DO, DA, context_dim=CTX, hidden=(32, 32)),
-        pc,
-        vc,
-        action_dim=DA,
+        actor_hidden=(32, 32),
+        critic_hidden=(32, 32),
         gamma=gamma,
     )
 
@@ -198,9 +185,38 @@ def test_one_step_changes_every_parameter_and_mopo_mode():
         opt = torch.optim.Adam(params, lr=1e-2)
         out = loss(_segments(t=5 if recurrent else 1))
         (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+        # hand: d loss_alpha / d log_alpha = -(mean log pi + target entropy)
+        grad = -(-out["entropy"] + loss.sac.target_entropy)
+        torch.testing.assert_close(loss.sac.log_alpha.grad, grad, atol=1e-5, rtol=1e-4)
         opt.step()
         assert all(not torch.equal(a, p) for a, p in zip(before, params))
-        assert out["alpha"] == pytest.approx(1.0)
+        # ... and Adam's first step moves log_alpha by exactly lr against the gradient's sign
+        expected = -1e-2 * torch.sign(grad)
+        torch.testing.assert_close(loss.sac.log_alpha.detach(), expected, atol=1e-6, rtol=0)
+
+
+def test_loss_is_a_torchrl_loss_module_with_declared_keys():
+    from torchrl.objectives import LossModule
+
+    loss = _loss()
+    assert isinstance(loss, LossModule)
+    assert loss.recurrent_states == {"policy_hidden": (1, HID), "value_hidden": (1, HID)}
+    steps = _segments(lengths=[5, 3, 1, 4, 2, 5])
+    torch.manual_seed(3)
+    ref = loss(steps)
+    renamed = steps.clone()
+    renamed.rename_key_("valid", "mask")
+    renamed.rename_key_(("next", "reward"), ("next", "r"))
+    loss.set_keys(valid="mask", reward="r")
+    assert loss.tensor_keys.valid == "mask" and ("next", "r") in loss.in_keys
+    torch.manual_seed(3)
+    out = loss(renamed)
+    for key in ["loss_actor", "loss_qvalue", "loss_alpha", "entropy", "valid_fraction"]:
+        torch.testing.assert_close(out[key], ref[key])
+    with pytest.raises(KeyError, match="lack"):
+        loss(steps)  # the old names are no longer read
+    with pytest.raises(ValueError, match="accepted"):
+        loss.set_keys(nope="x")
 
 
 def test_bad_inputs_raise():

@@ -1,6 +1,9 @@
 """Environments: the ensemble model env for imagined rollouts and its termination rules."""
 
+from torchrl_maple.envs.factory import env_action_bounds as env_action_bounds
+from torchrl_maple.envs.factory import make_model_env as make_model_env
 from torchrl_maple.envs.model_env import EnsembleModelEnv as EnsembleModelEnv
+from torchrl_maple.envs.model_env import add_valid_mask as add_valid_mask
 from torchrl_maple.envs.model_env import default_clip_bounds as default_clip_bounds
 from torchrl_maple.envs.model_env import imagine as imagine
 from torchrl_maple.envs.perturb import PerturbationError as PerturbationError

@@ -1,4 +1,5 @@
-"""Losses: sequence SAC around TorchRL's SACLoss (MAPLE, MOPO)."""
+"""Losses: sequence SAC around TorchRL's SACLoss (MAPLE, MOPO) and its factory."""
 
+from torchrl_maple.objectives.factory import make_maple_loss as make_maple_loss
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss as SequenceSACLoss
 from torchrl_maple.objectives.sequence_sac import sequence_contexts as sequence_contexts

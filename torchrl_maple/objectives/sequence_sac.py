@@ -15,44 +15,45 @@ over ``[B, T + 1]`` from the stored start state:
 ``value_context``, its masked means over ``valid`` (``loss_mask_key``). The actor loss sees a
 detached value context (it does not move ``phi_v``); the critic loss sees a detached policy context
 (only its no-grad target reads it). Without extractors (MOPO) the same class is plain SAC.
+
+The loss is a TorchRL :class:`~torchrl.objectives.LossModule` with declared keys
+(``_AcceptedKeys``, ``set_keys``). It drives ``SACLoss`` through its public per-term methods
+(``actor_loss``, ``qvalue_v2_loss``, ``alpha_loss``) because the two terms read *different*
+tensordicts (each with the other's context detached), which ``SACLoss.forward`` cannot do.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictSequential
+from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.modules import set_recurrent_mode
-from torchrl.objectives import SACLoss, SoftUpdate
+from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 
 from torchrl_maple import keys as K
 from torchrl_maple.modules.actor_critic import VALUE_CONTEXT
 from torchrl_maple.modules.context import ContextExtractor
 
-_SAC_KEYS = (
-    K.OBSERVATION,
-    K.ACTION,
-    K.VALID,
-    K.NEXT_OBSERVATION,
-    K.NEXT_REWARD,
-    K.NEXT_TERMINATED,
-    K.NEXT_DONE,
-)
 
-
-def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase) -> tuple:
+def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase, keys=None) -> tuple:
     """Contexts ``z [B, T, C]`` and next-step contexts ``z' [B, T, C]`` of segments ``[B, T]``.
 
     ``steps`` holds ``observation``, ``prev_action``, ``action``, ``("next", "observation")``,
     ``valid`` and the start state at ``extractor.hidden_key`` (``[B, T, 1, hidden]`` or
     ``[B, 1, hidden]``; only its first step is read). Gradients flow into the extractor.
+    ``keys``: a loss's ``tensor_keys`` (default: the standard names).
     """
     if steps.ndim != 2:
         raise ValueError(f"segments must have batch dims [B, T], got {tuple(steps.shape)}")
     b, t = steps.shape
-    obs, prev = steps[K.OBSERVATION], steps[K.PREV_ACTION]
-    next_obs, action = steps[K.NEXT_OBSERVATION], steps[K.ACTION]
-    valid = steps[K.VALID].reshape(b, t)
+    keys = keys or SequenceSACLoss.default_keys()
+    obs, prev = steps[keys.observation], steps[keys.prev_action]
+    next_obs, action = steps[K.NEXT, keys.observation], steps[keys.action]
+    valid = steps[keys.valid].reshape(b, t)
     # [B, T + 1]: current inputs, the first padded one replaced by the real next input
     keep = valid[:, 1:].unsqueeze(-1)
     obs_ext = torch.cat(
@@ -83,7 +84,7 @@ def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase) -> tup
     return z[:, :-1], z[:, 1:]
 
 
-class SequenceSACLoss(nn.Module):
+class SequenceSACLoss(LossModule):
     """SAC on ``[B, T]`` segments with recurrent context extractors run outside ``SACLoss``.
 
     Args:
@@ -99,17 +100,42 @@ class SequenceSACLoss(nn.Module):
         loss_function: Q regression loss (``"l2"`` as the SAC baselines).
 
     The ``forward`` returns a TensorDict of scalar losses (``loss_actor``, ``loss_qvalue``,
-    ``loss_alpha``, summing them and one backward trains every part) and detached diagnostics.
+    ``loss_alpha``, summing them and one backward trains every part) and detached diagnostics
+    (``alpha``, ``entropy``, ``valid_fraction``). Build the MAPLE and MOPO set-ups with
+    :func:`~torchrl_maple.objectives.make_maple_loss`.
 
     Examples:
-        >>> from torchrl_maple.modules import ContextExtractor, make_actor, make_critic
-        >>> loss = SequenceSACLoss(make_actor(3, 1), make_critic(3, 1),
-        ...                        ContextExtractor(3, 1),
-        ...                        ContextExtractor(3, 1, hidden_key="value_hidden",
-        ...                                         context_key="value_context"), action_dim=1)
+        >>> from torchrl_maple.objectives import make_maple_loss
+        >>> loss = make_maple_loss(3, 1, hidden_size=32, context_dim=4)
         >>> sorted(loss.parameter_groups())
         ['actor', 'alpha', 'critic']
+        >>> loss.set_keys(valid="mask")
+        >>> loss.tensor_keys.valid
+        'mask'
     """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Configurable tensordict keys (``loss.set_keys(name=key)``).
+
+        Attributes:
+            observation: state ``s_t`` (default ``"observation"``).
+            prev_action: ``a_{t-1}``, read by the context extractors (``"prev_action"``).
+            action: ``a_t`` (``"action"``).
+            valid: mask of real steps of a segment (``"valid"``).
+            reward, done, terminated: read under ``"next"`` by the TD target.
+        """
+
+        observation: NestedKey = K.OBSERVATION
+        prev_action: NestedKey = K.PREV_ACTION
+        action: NestedKey = K.ACTION
+        valid: NestedKey = K.VALID
+        reward: NestedKey = K.REWARD
+        done: NestedKey = K.DONE
+        terminated: NestedKey = K.TERMINATED
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
 
     def __init__(
         self,
@@ -125,14 +151,7 @@ class SequenceSACLoss(nn.Module):
         loss_function: str = "l2",
     ):
         super().__init__()
-        if (policy_context is None) != (value_context is None):
-            raise ValueError("pass both policy_context and value_context (MAPLE) or neither (MOPO)")
-        if value_context is not None and value_context.context_key != VALUE_CONTEXT:
-            raise ValueError(
-                f"value_context must write {VALUE_CONTEXT!r}, got {value_context.context_key!r}"
-            )
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+        _check_loss_args(policy_context, value_context, gamma)
         self.policy_context, self.value_context = policy_context, value_context
         self.sac = SACLoss(
             actor,
@@ -145,14 +164,61 @@ class SequenceSACLoss(nn.Module):
             delay_qvalue=True,
             scalar_output_mode="exclude",
         )
-        self.sac.loss_mask_key = K.VALID
+        self.sac.loss_mask_key = self.tensor_keys.valid
         _ = self.sac.target_entropy  # materialise the lazy buffer: state_dicts match from the start
         self.sac.make_value_estimator(gamma=gamma)
         self.gamma = gamma
 
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        sac_keys = {
+            k: v for k, v in kwargs.items() if k in ("action", "reward", "done", "terminated")
+        }
+        if sac_keys:
+            self.sac.set_keys(**sac_keys)
+        self.sac.loss_mask_key = self.tensor_keys.valid
+
+    @property
+    def in_keys(self) -> list:
+        keys = self.tensor_keys
+        out = [keys.observation, keys.action, keys.valid]
+        out += [(K.NEXT, keys.observation), (K.NEXT, keys.reward)]
+        out += [(K.NEXT, keys.done), (K.NEXT, keys.terminated)]
+        if self.recurrent:
+            out += [keys.prev_action, self.policy_context.hidden_key, self.value_context.hidden_key]
+        return out
+
+    @property
+    def out_keys(self) -> list[str]:
+        return ["loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy", "valid_fraction"]
+
     @property
     def recurrent(self) -> bool:
         return self.policy_context is not None
+
+    @property
+    def actor_network(self) -> nn.Module:
+        return self.sac.actor_network
+
+    @property
+    def policy(self) -> nn.Module:
+        """The deployable policy: ``phi_p`` then the actor (MAPLE), or the actor (MOPO)."""
+        if not self.recurrent:
+            return self.sac.actor_network
+        return TensorDictSequential(self.policy_context, self.sac.actor_network)
+
+    @property
+    def recurrent_states(self) -> dict[str, tuple[int, ...]]:
+        """``{hidden_key: shape}`` of both extractors (empty for MOPO)."""
+        if not self.recurrent:
+            return {}
+        return {e.hidden_key: e.hidden_shape for e in (self.policy_context, self.value_context)}
+
+    @property
+    def policy_recurrent_states(self) -> dict[str, tuple[int, ...]]:
+        """``{hidden_key: shape}`` of the policy's own extractor (empty for MOPO)."""
+        if not self.recurrent:
+            return {}
+        return {self.policy_context.hidden_key: self.policy_context.hidden_shape}
 
     def parameter_groups(self) -> dict[str, list[nn.Parameter]]:
         """``actor`` (policy MLP + ``phi_p``), ``critic`` (Q1, Q2 + ``phi_v``), ``alpha``."""
@@ -167,13 +233,25 @@ class SequenceSACLoss(nn.Module):
         """Polyak averaging of the target critics, ``tau`` per step (paper: 5e-3)."""
         return SoftUpdate(self.sac, tau=tau)
 
+    def _sac_keys(self) -> list:
+        keys = self.tensor_keys
+        return [
+            keys.observation,
+            keys.action,
+            keys.valid,
+            (K.NEXT, keys.observation),
+            (K.NEXT, keys.reward),
+            (K.NEXT, keys.terminated),
+            (K.NEXT, keys.done),
+        ]
+
     def sac_inputs(self, steps: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
         """The tensordicts the actor loss and the critic loss read (contexts written in)."""
-        td = steps.select(*_SAC_KEYS)
+        td = steps.select(*self._sac_keys())
         if not self.recurrent:
             return td, td
-        z_p, z_p_next = sequence_contexts(self.policy_context, steps)
-        z_v, z_v_next = sequence_contexts(self.value_context, steps)
+        z_p, z_p_next = sequence_contexts(self.policy_context, steps, self.tensor_keys)
+        z_v, z_v_next = sequence_contexts(self.value_context, steps, self.tensor_keys)
         td.set((K.NEXT, K.CONTEXT), z_p_next.detach())
         td.set((K.NEXT, VALUE_CONTEXT), z_v_next.detach())
         actor_td = td.clone(False)
@@ -184,41 +262,56 @@ class SequenceSACLoss(nn.Module):
         critic_td.set(VALUE_CONTEXT, z_v)
         return actor_td, critic_td
 
-    def forward(self, steps: TensorDictBase) -> TensorDict:
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Losses on segments ``[B, T]`` (see :func:`~torchrl_maple.data.segment_steps`)."""
+        steps = tensordict
         if steps.ndim != 2:
             raise ValueError(f"SequenceSACLoss needs segments [B, T], got {tuple(steps.shape)}")
-        missing = [k for k in _SAC_KEYS if k not in steps.keys(True)]
+        missing = [k for k in self.in_keys if k not in steps.keys(True)]
         if missing:
             raise KeyError(f"segments lack {missing}; build them with make_segments or the trainer")
         actor_td, critic_td = self.sac_inputs(steps)
         loss_actor, meta = self.sac.actor_loss(actor_td)
         loss_q, _ = self.sac.qvalue_v2_loss(critic_td)
-        alpha_loss = self.sac._reduce_loss(self.sac.alpha_loss(meta["log_prob"]), actor_td)
-        valid = steps[K.VALID].reshape(steps.shape)
+        valid = steps[self.tensor_keys.valid].reshape(steps.shape)
+        n_valid = valid.sum().clamp_min(1)
+        log_prob = meta["log_prob"].reshape(steps.shape)
+        per_step = self.sac.alpha_loss(log_prob)
+        alpha_loss = torch.where(valid, per_step, 0.0).sum() / n_valid
         with torch.no_grad():
-            n_valid = valid.sum().clamp_min(1)
-            entropy = -(meta["log_prob"] * valid).sum() / n_valid
+            entropy = -torch.where(valid, log_prob, 0.0).sum() / n_valid
         return TensorDict(
             {
                 "loss_actor": loss_actor,
                 "loss_qvalue": loss_q,
                 "loss_alpha": alpha_loss,
-                "alpha": self.sac._alpha.detach(),
+                "alpha": self.sac.log_alpha.detach().exp(),
                 "entropy": entropy,
                 "valid_fraction": valid.float().mean(),
             },
             batch_size=[],
         )
 
+    @torch.no_grad()
     def q_value(self, steps: TensorDictBase) -> torch.Tensor:
         """Mean ``min(Q1, Q2)`` over the valid steps, for logging (no gradient)."""
-        with torch.no_grad():
-            _, critic_td = self.sac_inputs(steps)
-            td_q = self.sac._vmap_qnetworkN0(
-                critic_td.select(*self.sac.qvalue_network.in_keys, strict=False),
-                self.sac.qvalue_network_params,
-            )
-            q = td_q.get("state_action_value").min(0)[0].squeeze(-1)
-            valid = steps[K.VALID].reshape(steps.shape)
-            return (q * valid).sum() / valid.sum().clamp_min(1)
+        _, critic_td = self.sac_inputs(steps)
+        critic, params = self.sac.qvalue_network, self.sac.qvalue_network_params
+        qs = []
+        for j in range(params.shape[0]):
+            with params[j].to_module(critic):
+                qs.append(critic(critic_td.clone(False))["state_action_value"])
+        q = torch.stack(qs).min(0)[0].squeeze(-1)
+        valid = steps[self.tensor_keys.valid].reshape(steps.shape)
+        return torch.where(valid, q, 0.0).sum() / valid.sum().clamp_min(1)
+
+
+def _check_loss_args(policy_context, value_context, gamma: float) -> None:
+    if (policy_context is None) != (value_context is None):
+        raise ValueError("pass both policy_context and value_context (MAPLE) or neither (MOPO)")
+    if value_context is not None and value_context.context_key != VALUE_CONTEXT:
+        raise ValueError(
+            f"value_context must write {VALUE_CONTEXT!r}, got {value_context.context_key!r}"
+        )
+    if not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be in [0, 1], got {gamma}")

@@ -6,8 +6,6 @@ from torchrl_maple.trainers.hooks import Checkpointing as Checkpointing
 from torchrl_maple.trainers.hooks import Evaluation as Evaluation
 from torchrl_maple.trainers.hooks import HiddenStateRefresh as HiddenStateRefresh
 from torchrl_maple.trainers.hooks import LogMetrics as LogMetrics
-from torchrl_maple.trainers.hooks import TerminationRule as TerminationRule
-from torchrl_maple.trainers.hooks import UncertaintyPenalty as UncertaintyPenalty
 from torchrl_maple.trainers.maple import MapleConfig as MapleConfig
 from torchrl_maple.trainers.maple import MapleTrainer as MapleTrainer
 from torchrl_maple.trainers.maple import offline_hidden_states as offline_hidden_states

@@ -2,10 +2,10 @@
 
 A hook is any object with some of ``on_train_start(trainer)``, ``pre_epoch(trainer)``,
 ``post_rollout(trainer, rollout) -> rollout``, ``post_epoch(trainer, metrics)`` and
-``on_train_end(trainer)``; hooks run in the order of ``priority`` (lower first).
+``on_train_end(trainer)``; hooks run in the order of ``priority`` (lower first). The penalty, the
+termination rule and the state bounds belong to the model env's constructor
+(:func:`~torchrl_maple.envs.make_model_env`): no hook changes them.
 
-* :class:`UncertaintyPenalty` -- ``r~ = r - lambda * clip(U, 0, c)`` (App. B.2.1, B.2.2);
-* :class:`TerminationRule` -- the task's termination rule and state bounds of the model env;
 * :class:`HiddenStateRefresh` -- re-infer the offline recurrent states every 4 epochs (B.2.3);
 * :class:`Evaluation` -- deployment in the real env (``evaluate_policy``);
 * :class:`LogMetrics` -- every epoch metric to a TorchRL logger (CSV, TensorBoard, W&B);
@@ -17,9 +17,6 @@ from __future__ import annotations
 import os
 import time
 
-import torch
-
-from torchrl_maple import keys as K
 from torchrl_maple.evaluation import evaluate_policy
 from torchrl_maple.trainers.checkpoint import (
     LATEST,
@@ -27,73 +24,6 @@ from torchrl_maple.trainers.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-
-
-class UncertaintyPenalty:
-    """Penalise imagined rewards by the ensemble's disagreement ``U`` (MOPO, MAPLE B.2.1).
-
-    Reads the model env's raw reward and ``U`` (``("next", "raw_reward")``,
-    ``("next", "penalty")``) and writes ``("next", "reward") = raw - coef * clip(U, 0, clip)``.
-    Build the env with ``penalty_coef=0`` so that this hook alone sets the penalty; subclass
-    and override :meth:`penalty` for another uncertainty measure.
-
-    Args:
-        coef: ``lambda`` (MAPLE 0.25; MOPO per task).
-        clip: upper clip of ``U`` (MAPLE 40; ``None``: no clip, as MOPO).
-    """
-
-    priority = 10
-
-    def __init__(self, coef: float = 0.25, clip: float | None = 40.0):
-        if coef < 0 or (clip is not None and clip < 0):
-            raise ValueError(f"penalty coef and clip must be >= 0, got {coef}, {clip}")
-        self.coef, self.clip = float(coef), clip
-        self._sum, self._count = 0.0, 0
-
-    def penalty(self, rollout) -> torch.Tensor:
-        return rollout[K.NEXT, K.PENALTY].clamp(min=0.0, max=self.clip)
-
-    def post_rollout(self, trainer, rollout):
-        u = self.penalty(rollout)
-        rollout[K.NEXT_REWARD] = rollout[K.NEXT, K.RAW_REWARD] - self.coef * u
-        valid = rollout[K.VALID]
-        self._sum += u.squeeze(-1)[valid].sum().item()
-        self._count += int(valid.sum())
-        return rollout
-
-    def post_epoch(self, trainer, metrics: dict) -> None:
-        if self._count:
-            metrics["rollout/penalty"] = self._sum / self._count
-        self._sum, self._count = 0.0, 0
-
-
-class TerminationRule:
-    """Set the model env's termination rule and state bounds (App. B.2.2).
-
-    Args:
-        termination: an env family (``"halfcheetah"``, ``"hopper"``, ``"walker2d"``, ``"none"``),
-            an env id, or a callable ``(obs, act, next_obs) -> done``.
-        clip_bounds: ``(low, high)`` scalars or per-dim tensors; ``None`` keeps the env's bounds
-            (the data range widened by 5%, at least ``[-100, 100]``).
-    """
-
-    priority = 5
-
-    def __init__(self, termination="halfcheetah", clip_bounds=None):
-        from torchrl_maple.envs import get_termination
-
-        self.fn = get_termination(termination)
-        self.clip_bounds = clip_bounds
-
-    def on_train_start(self, trainer) -> None:
-        env = trainer.model_env
-        if env is None:
-            return
-        env.termination_fn = self.fn
-        if self.clip_bounds is not None:
-            low, high = self.clip_bounds
-            env.obs_low.copy_(torch.as_tensor(low, dtype=torch.float32).expand_as(env.obs_low))
-            env.obs_high.copy_(torch.as_tensor(high, dtype=torch.float32).expand_as(env.obs_high))
 
 
 class HiddenStateRefresh:

@@ -142,8 +142,9 @@ class MapleTrainer:
         if model_env is None and cfg.real_ratio < 1.0:
             raise ValueError("a model_env is needed unless real_ratio == 1.0 (offline-only SAC)")
         torch.manual_seed(cfg.seed)
-        if model_env is not None and hasattr(model_env, "set_seed_generator"):
-            model_env.set_seed_generator(cfg.seed)
+        if model_env is not None:
+            _check_model_env(model_env, loss, cfg)
+            model_env.set_seed(cfg.seed)
         self.dataset, self.model_env, self.loss = dataset, model_env, loss
         self.data = dataset.data
         self.recurrent = loss.recurrent
@@ -216,41 +217,36 @@ class MapleTrainer:
         """Re-infer both extractors' states over the offline data (App. B.2.3)."""
         t0 = time.perf_counter()
         for extractor in self.extractors:
-            self.hidden[extractor.hidden_key] = offline_hidden_states(extractor, self.data)
+            hidden = offline_hidden_states(extractor, self.data)
+            self.hidden[extractor.hidden_key] = hidden
+            if self.model_env is not None:
+                self.model_env.set_start_states(extractor.hidden_key, hidden)
         self.phase_seconds["hidden_refresh"] += time.perf_counter() - t0
 
-    def sample_starts(self, n: int) -> TensorDict:
-        """``n`` start states drawn uniformly from the offline data, with recurrent states."""
-        idx = torch.randint(len(self.dataset), (n,))
-        start = self.data[idx].select(K.OBSERVATION, K.PREV_ACTION)
-        for key in self.hidden_keys:
-            start[key] = self.hidden[key][idx]
-        if self.recurrent:
-            start[K.IS_INIT] = torch.zeros(n, 1, dtype=torch.bool)
-        return start
-
     def rollout_round(self) -> TensorDictBase:
-        """One round of imagined rollouts into the model pool; returns the rollout ``[N, H]``."""
+        """One round of imagined rollouts into the model pool; returns the rollout ``[N, H]``.
+
+        The model env draws its ``N`` start states (with their stored recurrent states and
+        previous actions) and owns the penalty, the termination rule and the state bounds.
+        """
         from torchrl_maple.envs import imagine
 
         t0 = time.perf_counter()
-        cfg = self.config
-        start = self.sample_starts(cfg.rollout_batch_size)
         with set_exploration_type(ExplorationType.RANDOM):
-            rollout = imagine(self.model_env, start, self.policy, cfg.horizon)
-        rollout = self._call("post_rollout", rollout)
-        if self.recurrent:
-            steps = rollout.select(*STEP_KEYS)
-            segments = TensorDict(
-                {"steps": steps, **{k: start[k] for k in self.hidden_keys}},
-                batch_size=[steps.shape[0]],
-            )
-        else:
-            flat = rollout.select(*STEP_KEYS)[rollout[K.VALID]]
-            segments = TensorDict({"steps": flat.unsqueeze(1)}, batch_size=[flat.shape[0]])
-        self.model_pool.extend(segments)
+            rollout = imagine(self.model_env, None, self.policy, self.config.horizon)
+        self.model_pool.extend(self.rollout_segments(rollout))
         self.phase_seconds["model_rollouts"] += time.perf_counter() - t0
         return rollout
+
+    def rollout_segments(self, rollout: TensorDictBase) -> TensorDict:
+        """Imagined ``[N, H]`` -> pool entries: one segment per row with its start states
+        (MAPLE), or the valid steps as one-step segments (MOPO)."""
+        if self.recurrent:
+            steps = rollout.select(*STEP_KEYS)
+            starts = {k: rollout[k][:, 0] for k in self.hidden_keys}
+            return TensorDict({"steps": steps, **starts}, batch_size=[steps.shape[0]])
+        flat = rollout.select(*STEP_KEYS)[rollout[K.VALID]]
+        return TensorDict({"steps": flat.unsqueeze(1)}, batch_size=[flat.shape[0]])
 
     def sample_batch(self) -> TensorDict:
         """A batch of segments ``[B, T]``: ``n_real`` offline, the rest from the model pool."""
@@ -311,6 +307,8 @@ class MapleTrainer:
                 valid = rollout[K.VALID]
                 metrics["rollout/valid_fraction"] = valid.float().mean().item()
                 metrics["rollout/reward"] = rollout[K.NEXT_REWARD].squeeze(-1)[valid].mean().item()
+                penalty = rollout[K.NEXT, K.PENALTY].squeeze(-1)[valid]
+                metrics["rollout/penalty"] = penalty.mean().item()
             metrics.update(self.train_epoch())
             self.epoch += 1
             self._call("post_epoch", metrics)
@@ -350,6 +348,26 @@ class MapleTrainer:
         if self.output_dir is not None:
             atomic_write_json(summary, os.path.join(self.output_dir, "summary.json"), indent=2)
         return summary
+
+
+def _check_model_env(env, loss, cfg: MapleConfig) -> None:
+    """The model env must draw ``rollout_batch_size`` starts holding the loss's recurrent states."""
+    if getattr(env, "start_states", None) is None:
+        raise ValueError(
+            "the model env has no start states: build it with "
+            "torchrl_maple.envs.make_model_env(world_model, dataset, batch_size=...)"
+        )
+    if tuple(env.batch_size) != (cfg.rollout_batch_size,):
+        raise ValueError(
+            f"the model env's batch_size {tuple(env.batch_size)} must be "
+            f"(rollout_batch_size,) = ({cfg.rollout_batch_size},)"
+        )
+    missing = set(loss.recurrent_states) - set(getattr(env, "recurrent_states", {}))
+    if missing:
+        raise ValueError(
+            f"the model env does not store the recurrent states {sorted(missing)}: pass "
+            "recurrent_states=loss.recurrent_states to make_model_env"
+        )
 
 
 def _postfix(metrics: dict) -> dict:
