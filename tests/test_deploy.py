@@ -18,9 +18,8 @@ from torchrl_maple import export_policy, load_policy
 from torchrl_maple import keys as K
 from torchrl_maple.data import collect_dataset
 from torchrl_maple.deploy import PolicyLoadError
-from torchrl_maple.envs import EnsembleModelEnv
-from torchrl_maple.modules import ContextExtractor, make_actor, make_critic
-from torchrl_maple.objectives import SequenceSACLoss
+from torchrl_maple.envs import make_model_env
+from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import Checkpointing, MapleConfig, MapleTrainer
 from torchrl_maple.trainers.world_model import train_world_model
 
@@ -39,25 +38,25 @@ def pendulum_model():
 def _trained(pendulum_model, directory: Path, *, recurrent: bool):
     """A MAPLE (or MOPO) trainer after one short epoch, checkpointed into ``directory``."""
     dataset, model = pendulum_model
-    env = EnsembleModelEnv(
-        model, stats=dataset.stats, termination="none", penalty_coef=0.0, action_bounds=(-2, 2)
-    )
     torch.manual_seed(0)
-    ctx = 4 if recurrent else None
-    extractors = ()
-    if recurrent:
-        extractors = (
-            ContextExtractor(3, 1, hidden_size=8, context_dim=4),
-            ContextExtractor(
-                3, 1, hidden_size=8, context_dim=4, hidden_key="value_hidden",
-                context_key="value_context",
-            ),
-        )  # fmt: skip
-    loss = SequenceSACLoss(
-        make_actor(3, 1, context_dim=ctx, hidden=(16,), action_low=-2.0, action_high=2.0),
-        make_critic(3, 1, context_dim=ctx, hidden=(16,)),
-        *extractors,
-        action_dim=1,
+    loss = make_maple_loss(
+        3,
+        1,
+        context=recurrent,
+        hidden_size=8,
+        context_dim=4,
+        actor_hidden=(16,),
+        critic_hidden=(16,),
+        action_low=-2.0,
+        action_high=2.0,
+    )
+    env = make_model_env(
+        model,
+        dataset,
+        batch_size=20,
+        recurrent_states=loss.recurrent_states,
+        termination="none",
+        penalty_coef=0.0,
     )
     config = MapleConfig(
         horizon=3,
