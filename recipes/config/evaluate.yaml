@@ -1,0 +1,26 @@
+# Deploy saved policies in the real env (paper Sec. 6), original or with changed dynamics:
+#   python recipes/evaluate.py run_dir=DIR [env_id=...] [perturb=gravity:0.5] [episodes=10] [seed=0]
+#   python recipes/evaluate.py suite=table5 runs=[DIR1,DIR2,...] [out=outputs/table5]
+defaults:
+  - override hydra/job_logging: stdout   # no log file in the working directory
+  - _self_
+run_dir: null         # a run directory or checkpoint file (one evaluation)
+env_id: null          # null: the env the policy was trained on
+perturb: null         # gravity:F | mass:F | friction:F, or a list [gravity:0.5,friction:1.5]
+episodes: 10
+seed: 0               # episode i is reset with seed + i
+max_steps: null       # null: the env's time limit
+deterministic: true   # tanh(mean) actions, as the paper deploys; false samples
+name: null            # null: <env_id>_<perturbation>, the file DIR/eval/<name>.json
+suite: null           # table5: the paper's six changed-dynamics cases for every run in runs
+runs: []              # run directories for suite=table5
+original: true        # suite: also evaluate each run in its original env
+out: outputs/table5   # suite: where table5.md and table5.json go
+threads: 1
+progress: true
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

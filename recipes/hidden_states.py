@@ -1,0 +1,150 @@
+"""Hidden-state visualisation of a MAPLE run (paper Sec. 6.5, Fig. 11).
+
+    python recipes/hidden_states.py run_dir=DIR [out=DIR] [num_states=10000] [members=10]
+
+From ``num_states`` offline start states (with the data's inferred recurrent states, as training
+rollouts start), rolls the adaptable policy for ``horizon`` steps in each of ``members`` ensemble
+members and writes ``hidden_states_y.png`` (mean absolute context ``|z| / dim(z)`` per step and
+member), ``hidden_states_pca.png`` (2-D PCA of the contexts at ``pca_steps``, coloured by member)
+and the numbers behind them, ``hidden_states.json``.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import hydra
+import matplotlib
+import torch
+from omegaconf import DictConfig
+
+from torchrl_maple import keys as K
+from torchrl_maple.data import read_d4rl
+from torchrl_maple.deploy import load_policy
+from torchrl_maple.deploy.hidden_states import context_statistics, rollout_contexts
+from torchrl_maple.deploy.spec import run_summary
+from torchrl_maple.envs import default_clip_bounds
+from torchrl_maple.io import atomic_write_json
+from torchrl_maple.trainers.maple import offline_hidden_states
+from torchrl_maple.trainers.world_model_io import load_world_model
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+
+def _inputs(cfg: DictConfig):
+    if not cfg.run_dir:
+        raise ValueError("pass run_dir=DIR, a MAPLE run directory")
+    policy = load_policy(cfg.run_dir)
+    if policy.extractor is None:
+        raise ValueError(f"{cfg.run_dir} is a {policy.spec.algo} run: no context to visualise")
+    summary = run_summary(policy.run_dir)
+    data_path = cfg.dataset or summary.get("dataset")
+    model_path = cfg.world_model or Path(policy.run_dir) / "world_model.pt"
+    if not data_path:
+        raise ValueError(f"{policy.run_dir} has no summary.json naming its dataset: pass dataset=")
+    dataset = read_d4rl(data_path, env_id=policy.spec.env_id)
+    return policy, dataset, load_world_model(model_path, dataset)
+
+
+def _members(model, count: int) -> torch.Tensor:
+    order = model.elites.tolist() + [i for i in range(model.num_members) if i not in model.elites]
+    if count < 1:
+        raise ValueError(f"members must be >= 1, got {count}")
+    return torch.tensor(order[: min(count, model.num_members)])
+
+
+def _starts(cfg: DictConfig, policy, dataset):
+    if cfg.start_hidden not in ("offline", "zero"):
+        raise ValueError(f"start_hidden must be offline or zero, got {cfg.start_hidden!r}")
+    gen = torch.Generator().manual_seed(int(cfg.seed))
+    idx = torch.randint(len(dataset), (int(cfg.num_states),), generator=gen)
+    starts = dataset.data[idx].select(K.OBSERVATION, K.PREV_ACTION)
+    if cfg.start_hidden == "offline":
+        starts[policy.hidden_key] = offline_hidden_states(policy.extractor, dataset.data)[idx]
+    else:
+        starts[policy.hidden_key] = torch.zeros(len(idx), *policy.hidden_shape)
+    return starts, gen
+
+
+def _plot_y(stats: dict, members: list[int], path: Path, title: str) -> None:
+    y, sd = torch.tensor(stats["y_mean"]), torch.tensor(stats["y_std"])
+    err = sd / stats["num_states"] ** 0.5
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for j, member in enumerate(members):
+        ax.errorbar(
+            stats["steps"],
+            y[:, j],
+            yerr=err[:, j],
+            marker="o",
+            ms=3,
+            capsize=2,
+            label=f"model {member}",
+        )
+    ax.set(xlabel="step i", ylabel="y_i = |z_i| / dim(Z)  (mean +- s.e. over states)", title=title)
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_pca(stats: dict, members: list[int], path: Path, title: str) -> None:
+    steps = list(stats["pca"])
+    fig, axes = plt.subplots(1, len(steps), figsize=(4 * len(steps), 4), squeeze=False)
+    for ax, step in zip(axes[0], steps, strict=True):
+        part = stats["pca"][step]
+        for j, member in enumerate(members):
+            xy = torch.tensor(part["coords"][j])
+            ax.scatter(xy[:, 0], xy[:, 1], s=3, alpha=0.5, label=f"model {member}")
+        ev = part["explained"]
+        ax.set(
+            title=f"step {step} (PC var {ev[0]:.2f}, {ev[-1]:.2f})", xlabel="PC 1", ylabel="PC 2"
+        )
+    axes[0][0].legend(fontsize=6, markerscale=3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+@hydra.main(version_base=None, config_path="config", config_name="hidden_states")
+def main(cfg: DictConfig) -> dict:
+    torch.set_num_threads(int(cfg.threads))
+    policy, dataset, model = _inputs(cfg)
+    members = _members(model, int(cfg.members))
+    starts, gen = _starts(cfg, policy, dataset)
+    contexts = rollout_contexts(
+        policy,
+        model,
+        starts,
+        members,
+        horizon=int(cfg.horizon),
+        deterministic=bool(cfg.deterministic),
+        clip_bounds=default_clip_bounds(dataset.stats),
+        generator=gen,
+    )
+    stats = context_statistics(contexts, tuple(cfg.pca_steps), seed=int(cfg.seed))
+    stats.update(
+        members=members.tolist(),
+        num_states=int(cfg.num_states),
+        run_dir=policy.run_dir,
+        env_id=policy.spec.env_id,
+        dataset=str(dataset.path),
+        start_hidden=cfg.start_hidden,
+    )
+    out = Path(cfg.out or policy.run_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    title = f"{policy.spec.algo} on {Path(str(dataset.path)).stem}"
+    _plot_y(stats, members.tolist(), out / "hidden_states_y.png", title)
+    _plot_pca(stats, members.tolist(), out / "hidden_states_pca.png", title)
+    atomic_write_json(stats, out / "hidden_states.json")
+    sep = ", ".join(f"{s:.2f}" for s in stats["separation"])
+    log.info("separation (between-member share of z variance) per step: %s -> %s", sep, out)
+    return stats
+
+
+if __name__ == "__main__":
+    main()

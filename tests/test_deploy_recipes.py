@@ -1,0 +1,149 @@
+"""recipes/evaluate.py (one evaluation, suite=table5), recipes/hidden_states.py, algo=maple200,
+on a smoke-sized MAPLE run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchrl_maple import load_policy
+from torchrl_maple.deploy.evaluate import evaluate_deployed
+from torchrl_maple.deploy.table5 import PAPER_TABLE5, cases_for, table5_markdown
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _recipe(name: str, *overrides: str, check: bool = True) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, str(ROOT / "recipes" / name), *overrides]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    if check and proc.returncode != 0:
+        raise AssertionError(proc.stderr[-3000:])
+    return proc
+
+
+@pytest.fixture(scope="module")
+def smoke_run(halfcheetah_5k, tmp_path_factory):
+    path, _ = halfcheetah_5k
+    run = tmp_path_factory.mktemp("smoke_maple")
+    _recipe(
+        "maple.py", "preset=smoke", "progress=false", f"dataset.path={path}", f"hydra.run.dir={run}"
+    )
+    return run
+
+
+def test_evaluate_writes_the_result_json(smoke_run):
+    _recipe(
+        "evaluate.py",
+        f"run_dir={smoke_run}",
+        "perturb=[gravity:0.5,friction:1.5]",
+        "episodes=2",
+        "seed=3",
+        "max_steps=100",
+        "progress=false",
+    )
+    result = json.loads(
+        (smoke_run / "eval" / "HalfCheetah-v5_gravity0.5_friction1.5.json").read_text()
+    )
+    for key in ("return", "return_std", "normalized_score", "episodes", "perturb", "env_id"):
+        assert key in result
+    assert result["perturb"] == {"gravity": 0.5, "friction": 1.5} and result["episodes"] == 2
+    assert result["env_id"] == "HalfCheetah-v5" and result["lengths"] == [100, 100]
+    assert result["return"] == pytest.approx(np.mean(result["returns"]))
+    policy = load_policy(smoke_run)
+    again = evaluate_deployed(
+        policy, perturb="gravity:0.5,friction:1.5", episodes=2, seed=3, max_steps=100
+    )
+    assert again["returns"] == result["returns"]  # same seed -> same result
+    original = evaluate_deployed(policy, episodes=2, seed=3, max_steps=100)
+    assert original["returns"] != result["returns"]  # the dynamics did change
+
+
+def test_evaluate_rejects_a_bad_perturbation_before_loading(tmp_path):
+    proc = _recipe("evaluate.py", f"run_dir={tmp_path}", "perturb=density:0.5", check=False)
+    assert proc.returncode != 0 and "unknown field 'density'" in proc.stderr
+    proc = _recipe("evaluate.py", f"run_dir={tmp_path}", check=False)
+    assert proc.returncode != 0 and "no policy checkpoint" in proc.stderr
+
+
+def test_table5_suite(smoke_run, tmp_path):
+    _recipe(
+        "evaluate.py",
+        "suite=table5",
+        f"runs=[{smoke_run}]",
+        "episodes=1",
+        "max_steps=50",
+        f"out={tmp_path}",
+        "progress=false",
+    )
+    rows = json.loads((tmp_path / "table5.json").read_text())["rows"]
+    assert [(r["field"], r["factor"]) for r in rows] == [
+        (None, None),
+        ("gravity", 0.5),
+        ("gravity", 1.5),
+    ]
+    table = (tmp_path / "table5.md").read_text()
+    assert "| HalfCheetah-medium | gravity x 50% |" in table and "(D4RL data)" in table
+    assert "| 30.0 | 36.0 | 39.5 | 44.0 | 21.3 |" in table  # the paper's row
+    assert "| **average** | six cases | - | 47.8 | 17.4 |" in table
+    assert len(cases_for("Walker2d-v5")) == 2 and cases_for("Pendulum-v1") == []
+    assert len(PAPER_TABLE5) == 6
+
+
+def test_table5_markdown_averages_complete_columns():
+    rows = [
+        dict(
+            family=f,
+            field=k,
+            factor=x,
+            label="MAPLE-20",
+            normalized_score=10.0 * i,
+            run_dir="r",
+            dataset="d",
+        )
+        for i, (f, k, x) in enumerate(PAPER_TABLE5)
+    ]
+    table = table5_markdown(rows)
+    assert "| **average** | six cases | 25.0 | 47.8 |" in table
+
+
+def test_hidden_states_recipe(smoke_run, tmp_path):
+    _recipe("hidden_states.py", f"run_dir={smoke_run}", f"out={tmp_path}", "num_states=300")
+    stats = json.loads((tmp_path / "hidden_states.json").read_text())
+    assert (tmp_path / "hidden_states_y.png").stat().st_size > 0
+    assert (tmp_path / "hidden_states_pca.png").stat().st_size > 0
+    y = np.array(stats["y_mean"])
+    assert y.shape == (10, 3)  # 10 steps x the smoke run's 3 members
+    np.testing.assert_allclose(y[0], y[0, 0], atol=1e-6)  # step 1: same input in every member
+    assert stats["separation"][0] == pytest.approx(0.0, abs=1e-6)
+    assert stats["separation"][-1] > stats["separation"][0]
+    assert sorted(stats["pca"]) == ["1", "10", "5"]
+    assert np.array(stats["pca"]["5"]["coords"]).shape == (3, 300, 2)
+    assert np.all((y > 0) & (y <= 1))  # z = tanh(.) per dim
+
+
+def test_maple200_config():
+    proc = _recipe("maple.py", "algo=maple200", "--cfg", "job")
+    assert "num_members: 200" in proc.stdout and "name: maple200" in proc.stdout
+    assert "num_elites: null" in proc.stdout  # int(200 / 7 * 5) = 142, the paper's elites
+
+
+@pytest.mark.slow
+def test_maple200_runs_through_the_recipe(halfcheetah_5k, tmp_path):
+    path, _ = halfcheetah_5k
+    _recipe(
+        "maple.py",
+        "preset=smoke",
+        "algo=maple200",
+        "progress=false",
+        "trainer.epochs=1",
+        f"dataset.path={path}",
+        f"hydra.run.dir={tmp_path}",
+    )
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["algo"] == "maple200" and summary["config"]["horizon"] == 20
+    assert load_policy(tmp_path).spec.algo == "maple200"

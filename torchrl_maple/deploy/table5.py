@@ -1,0 +1,152 @@
+"""The changed-dynamics suite of paper Table 5: six deployment tests of policies trained offline.
+
+Policies trained on the medium datasets are deployed in envs whose physics differ from where the
+data was gathered: Walker2d with density (``mass``) x0.5 / x1.5, HalfCheetah with gravity
+x0.5 / x1.5, Hopper with friction x0.5 / x1.5. :func:`run_table5` evaluates a set of run
+directories on the cases of their env family (and the original env), :func:`table5_markdown`
+writes a table with the paper's numbers beside ours; the paper's were obtained on D4RL's
+datasets (``-v2``), ours on whatever dataset each run was trained on, so the table says so.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections import defaultdict
+
+from tqdm.auto import tqdm
+
+from torchrl_maple.data import env_family
+from torchrl_maple.deploy.evaluate import evaluate_deployed
+from torchrl_maple.deploy.policy import load_policy
+from torchrl_maple.deploy.spec import run_summary
+
+TABLE5_CASES: list[tuple[str, str, float]] = [
+    ("walker2d", "mass", 0.5),
+    ("walker2d", "mass", 1.5),
+    ("halfcheetah", "gravity", 0.5),
+    ("halfcheetah", "gravity", 1.5),
+    ("hopper", "friction", 0.5),
+    ("hopper", "friction", 1.5),
+]
+"""(env family, field, factor) of the paper's six cases (all on the medium datasets)."""
+
+PAPER_COLUMNS = ("MAPLE-200", "MAPLE-20", "MOPO-200", "MOPO-20", "CQL")
+PAPER_TABLE5: dict[tuple[str, str, float], tuple[float, ...]] = {
+    ("walker2d", "mass", 0.5): (78.5, 5.5, 0.0, 49.4, 10.8),
+    ("walker2d", "mass", 1.5): (83.2, 5.6, 0.0, 9.4, 16.2),
+    ("halfcheetah", "gravity", 0.5): (30.0, 36.0, 39.5, 44.0, 21.3),
+    ("halfcheetah", "gravity", 1.5): (41.2, 32.2, 38.8, 33.6, 31.7),
+    ("hopper", "friction", 0.5): (33.0, 12.0, 12.2, 15.6, 1.2),
+    ("hopper", "friction", 1.5): (21.1, 13.2, 21.4, 12.6, 1.4),
+}
+"""Paper Table 5 (normalized scores, D4RL medium-v2 data, >= 3 seeds), columns PAPER_COLUMNS."""
+
+ALGO_LABELS = {"maple": "MAPLE-20", "maple200": "MAPLE-200", "mopo": "MOPO", "cql": "CQL"}
+TASK_NAMES = {"walker2d": "Walker2d-medium", "halfcheetah": "HalfCheetah-medium"}
+TASK_NAMES["hopper"] = "Hopper-medium"
+FIELD_NAMES = {"mass": "density", "gravity": "gravity", "friction": "friction"}
+
+
+def cases_for(env_id: str) -> list[tuple[str, str, float]]:
+    """The Table 5 cases of ``env_id``'s family (``[]`` for other envs)."""
+    family = env_family(env_id)
+    return [case for case in TABLE5_CASES if case[0] == family]
+
+
+def run_table5(
+    run_dirs,
+    *,
+    episodes: int = 10,
+    seed: int = 0,
+    original: bool = True,
+    max_steps: int | None = None,
+    progress: bool = True,
+) -> list[dict]:
+    """Evaluate every run on its family's cases (and, with ``original``, the unchanged env).
+
+    Returns one row per (run, case): ``run_dir``, ``algo``, ``label``, ``dataset``, ``family``,
+    ``field``, ``factor`` (``None`` for the original env) and the evaluation's numbers.
+    """
+    policies = [(str(d), load_policy(d)) for d in run_dirs]  # every run checked first
+    jobs = []
+    for run_dir, policy in policies:
+        cases = cases_for(policy.spec.env_id)
+        if not cases:
+            raise ValueError(
+                f"run {run_dir!r} was trained on {policy.spec.env_id!r}: Table 5 has cases "
+                "only for walker2d, halfcheetah and hopper"
+            )
+        todo = ([(cases[0][0], None, None)] if original else []) + cases
+        jobs += [(run_dir, policy, case) for case in todo]
+    rows = []
+    for run_dir, policy, (family, field, factor) in tqdm(jobs, desc="table5", disable=not progress):
+        perturb = {field: factor} if field else None
+        result = evaluate_deployed(
+            policy, perturb=perturb, episodes=episodes, seed=seed, max_steps=max_steps
+        )
+        rows.append(
+            dict(
+                run_dir=run_dir,
+                algo=policy.spec.algo,
+                label=ALGO_LABELS.get(policy.spec.algo, policy.spec.algo),
+                dataset=run_summary(run_dir).get("dataset"),
+                family=family,
+                field=field,
+                factor=factor,
+                **{k: result[k] for k in ("return", "return_std", "normalized_score", "episodes")},
+            )
+        )
+    return rows
+
+
+def _ours(rows: list[dict]) -> tuple[list[str], dict]:
+    labels = sorted({r["label"] for r in rows}, key=lambda s: (s not in PAPER_COLUMNS, s))
+    cells = defaultdict(list)
+    for r in rows:
+        if r["normalized_score"] is not None:
+            cells[(r["family"], r["field"], r["factor"], r["label"])].append(r["normalized_score"])
+    return labels, cells
+
+
+def _fmt(scores: list[float]) -> str:
+    if not scores:
+        return "-"
+    if len(scores) == 1:
+        return f"{scores[0]:.1f}"
+    return f"{statistics.mean(scores):.1f} +- {statistics.stdev(scores):.1f} ({len(scores)})"
+
+
+def table5_markdown(rows: list[dict]) -> str:
+    """A Markdown table like Table 5: our normalized scores, then the paper's (D4RL data)."""
+    labels, cells = _ours(rows)
+    head = ["Task", "Env. change", *(f"ours {x}" for x in labels)]
+    head += [f"paper {x} (D4RL data)" for x in PAPER_COLUMNS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    families = {r["family"] for r in rows}
+    for family in ("walker2d", "halfcheetah", "hopper"):
+        if family not in families:
+            continue
+        field = next(f for fam, f, _ in TABLE5_CASES if fam == family)
+        for factor in (None, 0.5, 1.5):
+            case = (family, field if factor else None, factor)
+            if factor is None and not any(k[:3] == case for k in cells):
+                continue
+            change = f"{FIELD_NAMES[field]} x {int(factor * 100)}%" if factor else "original"
+            ours = [_fmt(cells.get((*case, x), [])) for x in labels]
+            paper = PAPER_TABLE5.get((family, field, factor), ("-",) * len(PAPER_COLUMNS))
+            lines.append("| " + " | ".join([TASK_NAMES[family], change, *ours, *map(str, paper)]))
+    lines[2:] = [line + " |" for line in lines[2:]]
+    lines.append(_average_row(labels, cells))
+    runs = sorted({(r["label"], r["run_dir"], str(r["dataset"])) for r in rows})
+    notes = [f"- ours {label}: `{run}`, trained on `{data}`" for label, run, data in runs]
+    return "\n".join(lines + ["", *notes]) + "\n"
+
+
+def _average_row(labels: list[str], cells: dict) -> str:
+    """Mean over the six cases; ours only where a label has all six."""
+    ours = []
+    for label in labels:
+        scores = [statistics.mean(cells[(*c, label)]) for c in TABLE5_CASES if (*c, label) in cells]
+        ours.append(f"{statistics.mean(scores):.1f}" if len(scores) == len(TABLE5_CASES) else "-")
+    paper = [f"{statistics.mean(col):.1f}" for col in zip(*PAPER_TABLE5.values(), strict=True)]
+    return "| **average** | six cases | " + " | ".join(ours + paper) + " |"
