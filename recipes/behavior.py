@@ -17,11 +17,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
-from torchrl.record.loggers import get_logger
 
 from torchrl_maple.behavior import SACConfig, SACTrainer
 from torchrl_maple.behavior.manifest import (
@@ -31,6 +29,7 @@ from torchrl_maple.behavior.manifest import (
     publish_run,
 )
 from torchrl_maple.behavior.report import plot_learning_curves
+from torchrl_maple.cli import make_logger, recipe
 from torchrl_maple.io import atomic_write_json
 
 
@@ -52,7 +51,7 @@ def _result_from_run_dir(run_dir: Path) -> dict:
     }
 
 
-@hydra.main(version_base=None, config_path="config", config_name="behavior")
+@recipe("behavior")
 def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
@@ -66,7 +65,7 @@ def main(cfg: DictConfig) -> dict:
         target_return=target,
         steps_after_target=cfg.steps_after_target,
     )
-    logger = get_logger(cfg.logger, logger_name=str(out), experiment_name=f"behavior_{cfg.env}")
+    logger = make_logger(cfg.logger, str(out), f"behavior_{cfg.env}")
 
     def log_fn(metrics: dict, step: int) -> None:
         for key, value in metrics.items():

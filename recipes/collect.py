@@ -14,7 +14,6 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
@@ -23,6 +22,7 @@ from tqdm import tqdm
 from torchrl_maple.behavior.datasets import QUALITIES, collect_quality
 from torchrl_maple.behavior.manifest import SNAPSHOT_DIR
 from torchrl_maple.behavior.report import datasets_table
+from torchrl_maple.cli import recipe
 from torchrl_maple.data import env_family, normalized_score
 from torchrl_maple.io import atomic_write_json
 
@@ -57,7 +57,7 @@ def _collect(env_id: str, quality: str, cfg: DictConfig, path: Path, progress: b
     }
 
 
-@hydra.main(version_base=None, config_path="config", config_name="collect")
+@recipe("collect")
 def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)

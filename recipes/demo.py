@@ -18,19 +18,21 @@ The paper's scale is ``python recipes/maple.py dataset.path=FILE`` (defaults = t
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import time
 from pathlib import Path
 
 import torch
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
-from utils import make_logger, make_trainer, make_world_model  # noqa: E402
-
-from torchrl_maple.data import collect_dataset, read_d4rl  # noqa: E402
-from torchrl_maple.evaluation import safe_normalized_score  # noqa: E402
+from torchrl_maple.cli import (
+    dataset_quality,
+    make_logger,
+    make_trainer,
+    make_world_model,
+    task_name,
+)
+from torchrl_maple.console import tqdm_logging
+from torchrl_maple.data import collect_dataset, read_d4rl
+from torchrl_maple.evaluation import safe_normalized_score
 from torchrl_maple.io import atomic_write_json
 
 CONFIG_DIR = str(Path(__file__).resolve().parent / "config")
@@ -83,6 +85,7 @@ def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
     cfg = compose(
         [
             f"algo={algo}",
+            f"task={task_name(ENV_ID, dataset_quality(dataset)) or 'null'}",  # per-task H, lambda
             f"seed={args.seed}",
             "progress=true",
             "trainer.rollout_batch_size=2000",
@@ -187,4 +190,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    with tqdm_logging():  # torchrl's INFO lines do not break the progress bars
+        main()

@@ -16,10 +16,10 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_maple.cli import recipe
 from torchrl_maple.deploy import load_policy
 from torchrl_maple.deploy.evaluate import evaluate_deployed, strict_json
 from torchrl_maple.deploy.table5 import run_table5, table5_markdown
@@ -87,7 +87,7 @@ def evaluate_suite(cfg: DictConfig) -> dict:
     return {"rows": rows}
 
 
-@hydra.main(version_base=None, config_path="config", config_name="evaluate")
+@recipe("evaluate")
 def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     return evaluate_suite(cfg) if cfg.suite else evaluate_one(cfg)

@@ -14,12 +14,12 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import hydra
 import matplotlib
 import torch
 from omegaconf import DictConfig
 
 from torchrl_maple import keys as K
+from torchrl_maple.cli import recipe
 from torchrl_maple.data import read_d4rl
 from torchrl_maple.deploy import load_policy
 from torchrl_maple.deploy.hidden_states import context_statistics, rollout_contexts
@@ -110,7 +110,7 @@ def _plot_pca(stats: dict, members: list[int], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-@hydra.main(version_base=None, config_path="config", config_name="hidden_states")
+@recipe("hidden_states")
 def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     policy, dataset, model = _inputs(cfg)

@@ -3,13 +3,17 @@
     python recipes/maple.py dataset.path=data/halfcheetah-random-v5.hdf5
     python recipes/maple.py dataset.path=FILE algo=mopo            # or algo=mopo_loose
     python recipes/maple.py dataset.path=FILE world_model.path=outputs/.../world_model.pt
-    python recipes/maple.py preset=smoke                           # < 2 min on 2 cores
+    python recipes/maple.py dataset.path=FILE task=hopper-medium-replay  # per-task H, lambda
+    python recipes/maple.py +experiment=smoke                      # < 1 min on 2 cores
     python recipes/maple.py dataset.path=FILE resume=true hydra.run.dir=<the killed run's dir>
 
 Without ``world_model.path`` the ensemble is trained first (``recipes/train_world_model.py``'s
-factories). Writes into hydra's output directory: ``world_model.pt``, ``checkpoints/``,
-``logs/`` (TorchRL logger, CSV by default) and ``summary.json`` (last and best return and
-normalized score, epochs, seconds per phase, the learning curve).
+factories). Without ``task=``, the task (per-task H and lambda) comes from the dataset's
+metadata (env id + quality); an unknown one runs with the algo's defaults after one warning.
+Writes into the run directory (``outputs/maple/<time>/``, see ``torchrl_maple.cli.app``):
+``world_model.pt``, ``checkpoints/``, ``logs/`` (TorchRL logger, CSV by default) and
+``summary.json`` (last and best return and normalized score, epochs, seconds per phase, the
+learning curve, the task, H and lambda used, and the resolved config).
 """
 
 from __future__ import annotations
@@ -17,30 +21,30 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
-from utils import (
-    apply_preset,
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_maple.cli import (
     make_dataset,
     make_logger,
     make_trainer,
     make_world_model,
+    recipe,
     resolve_env_id,
+    resolve_task,
 )
-
 from torchrl_maple.io import atomic_write_json
 
 
-@hydra.main(version_base=None, config_path="config", config_name="maple")
+@recipe("maple", extra_groups=("experiment",))
 def main(cfg: DictConfig) -> dict:
-    cfg = apply_preset(cfg, list(HydraConfig.get().overrides.task))
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     t0 = time.perf_counter()
     dataset = make_dataset(cfg.dataset, out)
     env_id = resolve_env_id(cfg, dataset)
+    task = resolve_task(cfg, dataset, env_id)
     logger = make_logger(cfg.logger, str(out), cfg.algo.name)
     world_model_file = out / "world_model.pt"
     if not cfg.world_model.get("path") and cfg.get("resume") and world_model_file.exists():
@@ -60,6 +64,9 @@ def main(cfg: DictConfig) -> dict:
     summary.update(
         algo=cfg.algo.name,
         env_id=env_id,
+        task=task,
+        horizon=int(cfg.algo.horizon),
+        penalty_coef=float(cfg.algo.penalty_coef),
         dataset=str(dataset.path),
         behavior_return=dataset.stats.return_mean,
         world_model={
@@ -69,6 +76,7 @@ def main(cfg: DictConfig) -> dict:
     )
     summary["seconds"]["world_model"] = world_model_seconds
     summary["seconds"]["total"] = time.perf_counter() - t0
+    summary["resolved_config"] = OmegaConf.to_container(cfg, resolve=True)
     atomic_write_json(summary, out / "summary.json")
     return summary
 

@@ -14,14 +14,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import hydra
 import matplotlib
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
-from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
+from torchrl_maple.cli import make_logger, recipe
 from torchrl_maple.envs.treasure import WORLDS, TreasureExplorerEnv
 from torchrl_maple.envs.treasure_policies import reference_returns, tabular_policy
 from torchrl_maple.io import atomic_write_json
@@ -132,7 +131,7 @@ def plot_actions(results, path):
     plt.close(fig)
 
 
-@hydra.main(config_path="config", config_name="treasure", version_base=None)
+@recipe("treasure")
 def main(cfg: DictConfig) -> dict:
     start = time.time()
     out = Path(HydraConfig.get().runtime.output_dir)
@@ -140,7 +139,7 @@ def main(cfg: DictConfig) -> dict:
     torch.manual_seed(cfg.seed)
     env_kwargs = OmegaConf.to_container(cfg.env, resolve=True)
     refs = reference_returns(**env_kwargs, world_probs=cfg.world_probs)
-    logger = get_logger(cfg.logger, logger_name=str(out), experiment_name="treasure")
+    logger = make_logger(cfg.logger, str(out), "treasure")
     results, curves = {}, {}
     total = cfg.adaptable.iterations + cfg.conservative.iterations
     with tqdm(total=total, desc="treasure PPO") as pbar:

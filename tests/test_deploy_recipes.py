@@ -31,7 +31,11 @@ def smoke_run(halfcheetah_5k, tmp_path_factory):
     path, _ = halfcheetah_5k
     run = tmp_path_factory.mktemp("smoke_maple")
     _recipe(
-        "maple.py", "preset=smoke", "progress=false", f"dataset.path={path}", f"hydra.run.dir={run}"
+        "maple.py",
+        "+experiment=smoke",
+        "progress=false",
+        f"dataset.path={path}",
+        f"hydra.run.dir={run}",
     )
     return run
 
@@ -137,7 +141,7 @@ def test_maple200_runs_through_the_recipe(halfcheetah_5k, tmp_path):
     path, _ = halfcheetah_5k
     _recipe(
         "maple.py",
-        "preset=smoke",
+        "+experiment=smoke",
         "algo=maple200",
         "progress=false",
         "trainer.epochs=1",

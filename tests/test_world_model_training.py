@@ -151,7 +151,7 @@ def test_bad_arguments_fail_clearly():
 
 
 def test_recipe_smoke(tmp_path):
-    """``recipes/train_world_model.py preset=smoke`` writes the model and summary.json."""
+    """``recipes/train_world_model.py dataset=smoke world_model=smoke`` writes model + summary."""
     import json
     import subprocess
     import sys
@@ -161,7 +161,8 @@ def test_recipe_smoke(tmp_path):
     cmd = [
         sys.executable,
         str(root / "recipes" / "train_world_model.py"),
-        "preset=smoke",
+        "dataset=smoke",
+        "world_model=smoke",
         "dataset.generate_size=1200",
         "world_model.max_epochs=2",
         "progress=false",

@@ -5,6 +5,10 @@ Chen, Luo, Yu et al., "Offline Model-based Adaptable Policy Learning" (NeurIPS 2
 
 __version__ = "0.1.0"
 
+from torchrl_maple.console import silence_mujoco_settotalmass as _silence_mujoco
+
+_silence_mujoco()  # MuJoCo's `settotalmass` deprecation, printed at every HalfCheetah creation
+
 
 def load_policy(path, *, env_id=None):
     """Load a run directory or checkpoint as a deployable policy (:mod:`torchrl_maple.deploy`)."""

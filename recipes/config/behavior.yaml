@@ -1,4 +1,9 @@
 # Train a SAC behaviour policy online (D4RL-style snapshots): python recipes/behavior.py env=Hopper-v5
+defaults:
+  - logger: csv
+  - override hydra/output: recipe
+  - override hydra/help: recipe
+  - _self_
 env: HalfCheetah-v5          # a gymnasium id with a Box action space
 seed: 0
 sac:
@@ -23,4 +28,3 @@ publish: false               # copy the chosen snapshots into publish_root and u
 publish_root: null           # null: the package's torchrl_maple/behavior/snapshots/
 n_replay: 4                  # snapshots before medium kept for medium-replay
 threads: 1                   # torch.set_num_threads
-logger: csv                  # a torchrl.record.loggers.get_logger type

@@ -1,6 +1,10 @@
 # Collect D4RL-format datasets from the shipped behaviour snapshots:
 #   python recipes/collect.py env=HalfCheetah-v5 quality=medium size=200000 out=FILE
 #   python recipes/collect.py suite=mujoco out_dir=DIR     (3 envs x 5 qualities)
+defaults:
+  - override hydra/output: recipe
+  - override hydra/help: recipe
+  - _self_
 env: HalfCheetah-v5
 quality: medium              # random | medium | expert | medium-expert | medium-replay
 size: 200000                 # transitions per dataset

@@ -3,6 +3,7 @@
 #   python recipes/evaluate.py suite=table5 runs=[DIR1,DIR2,...] [out=outputs/table5]
 defaults:
   - override hydra/job_logging: stdout   # no log file in the working directory
+  - override hydra/help: recipe
   - _self_
 run_dir: null         # a run directory or checkpoint file (one evaluation)
 env_id: null          # null: the env the policy was trained on

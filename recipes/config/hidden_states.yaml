@@ -2,6 +2,7 @@
 #   python recipes/hidden_states.py run_dir=DIR [out=DIR] [num_states=10000] [members=10]
 defaults:
   - override hydra/job_logging: stdout   # no log file in the working directory
+  - override hydra/help: recipe
   - _self_
 run_dir: null          # a MAPLE run directory (checkpoint, world_model.pt, summary.json)
 out: null              # null: the run directory

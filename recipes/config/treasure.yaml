@@ -1,6 +1,10 @@
 # Treasure Explorer (paper Sec. 5): adaptable (GRU context + MLP) vs conservative (MLP + penalty).
+defaults:
+  - logger: csv
+  - override hydra/output: recipe
+  - override hydra/help: recipe
+  - _self_
 seed: 0
-logger: csv                 # torchrl logger type: csv | tensorboard | wandb | mlflow
 threads: 1                  # torch.set_num_threads (the toy is tiny; more threads only contend)
 world_probs: null           # probabilities of (ghost, nothing, treasure); null = uniform (paper)
 env:

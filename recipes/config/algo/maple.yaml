@@ -5,8 +5,8 @@ hidden_size: 128          # GRU units
 context_dim: 16           # size of z ("not much larger than the state")
 actor_hidden: [256, 256]
 critic_hidden: [256, 256]
-horizon: 10               # H: rollout length and segment length
-penalty_coef: 0.25        # lambda (halfcheetah-medium-expert: 5.0)
+horizon: ${oc.select:task.maple.horizon,10}          # H: rollout and segment length (task/*.yaml)
+penalty_coef: ${oc.select:task.maple.penalty_coef,0.25}  # lambda (App. B.3; task/*.yaml)
 penalty_clip: 40.0        # U clipped to [0, 40] (App. B.2.2)
 penalty_over: all         # max over all members (TF) or elites (PT)
 member_choice: trajectory # one member per imagined trajectory (Alg. 1); step: TF's per-step choice

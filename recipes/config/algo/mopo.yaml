@@ -7,17 +7,12 @@ algo:
   context_dim: null
   actor_hidden: [256, 256]
   critic_hidden: [256, 256]
-  horizon: null           # null: per_task[family][quality] (MOPO's official configs)
-  penalty_coef: null
+  horizon: ${oc.select:task.mopo.horizon,5}              # per task (task/*.yaml: MOPO's configs)
+  penalty_coef: ${oc.select:task.mopo.penalty_coef,1.0}  # default: any other dataset
   penalty_clip: null      # no clip
   penalty_over: all
   member_choice: trajectory
   termination: null
-  per_task:               # [H, lambda] from github.com/tianheyu927/mopo examples/config/d4rl
-    halfcheetah: {random: [5, 0.5], medium: [1, 1.0], medium-replay: [5, 1.0], medium-expert: [5, 5.0]}
-    hopper: {random: [5, 1.0], medium: [5, 5.0], medium-replay: [5, 1.0], medium-expert: [5, 1.0]}
-    walker2d: {random: [1, 1.0], medium: [5, 5.0], medium-replay: [1, 1.0], medium-expert: [1, 2.0]}
-  default_task: [5, 1.0]  # any other dataset
 world_model:
   num_members: 7
   num_elites: 5

@@ -5,8 +5,8 @@ hidden_size: null
 context_dim: null
 actor_hidden: [256, 256]
 critic_hidden: [256, 256]
-horizon: 10
-penalty_coef: 0.25
+horizon: ${oc.select:task.maple.horizon,10}            # MAPLE's H and lambda (App. E.1)
+penalty_coef: ${oc.select:task.maple.penalty_coef,0.25}
 penalty_clip: 40.0
 penalty_over: all
 member_choice: trajectory

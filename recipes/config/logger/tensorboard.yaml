@@ -1,2 +1,2 @@
-# torchrl.record.loggers.TensorboardLogger (pip install tensorboard)
+# torchrl.record.loggers.TensorboardLogger (pip install torchrl_maple[tensorboard])
 type: tensorboard

@@ -1,3 +1,3 @@
-# torchrl.record.loggers.WandbLogger (pip install wandb; offline unless WANDB_MODE is set)
+# torchrl.record.loggers.WandbLogger (pip install torchrl_maple[wandb]; offline unless WANDB_MODE is set)
 type: wandb
 project: torchrl_maple

@@ -1,30 +1,23 @@
-"""``make_*`` factories of the MAPLE recipe: hydra config sections in, library objects out.
+"""``make_*`` factories of the recipes: hydra config sections in, library objects out.
 
-Shared with ``recipes/demo.py``; the dataset and world-model factories are
-``recipes/train_world_model.py``'s (same config groups).
+The recipe layer: ``recipes/*.py`` (thin ``main`` functions) and ``recipes/demo.py`` import these
+instead of importing each other; the library below ``torchrl_maple.cli`` never sees hydra.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import sys
+from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
-from train_world_model import (  # noqa: E402
-    apply_preset,  # noqa: E402
-    make_dataset,
-    make_world_model,
-)
-
-from torchrl_maple.data import OfflineDataset, env_family, resolve_gym_id  # noqa: E402
-from torchrl_maple.envs import env_action_bounds, make_model_env  # noqa: E402
-from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss  # noqa: E402
-from torchrl_maple.trainers import (  # noqa: E402
+from torchrl_maple.cli.tasks import task_env_id
+from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl, resolve_gym_id
+from torchrl_maple.envs import env_action_bounds, make_model_env
+from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss
+from torchrl_maple.trainers import (
     Checkpointing,
     Evaluation,
     HiddenStateRefresh,
@@ -32,61 +25,79 @@ from torchrl_maple.trainers import (  # noqa: E402
     MapleConfig,
     MapleTrainer,
 )
+from torchrl_maple.trainers.world_model import load_world_model, save_world_model, train_world_model
 
 __all__ = [
-    "apply_preset",
     "make_dataset",
     "make_world_model",
+    "make_loss",
+    "make_env",
     "make_trainer",
     "resolve_env_id",
-    "resolve_algo",
-    "make_logger",
 ]
 log = logging.getLogger(__name__)
-QUALITIES = ("medium-expert", "medium-replay", "random", "medium", "expert")
+
+
+def make_dataset(cfg: DictConfig, out_dir: Path) -> OfflineDataset:
+    """Read ``cfg.path``; collect it first when missing and ``cfg.generate_env`` is set."""
+    path = cfg.path
+    if path is None and cfg.generate_env is None:
+        raise ValueError(
+            "set dataset.path=FILE (a D4RL-format HDF5), or dataset.generate_env=ENV "
+            "to collect random data"
+        )
+    if path is None:
+        path = Path(out_dir) / f"{cfg.generate_env}_random_{cfg.generate_size}.hdf5"
+    if not os.path.exists(path) and cfg.generate_env is not None:
+        collect_dataset(
+            cfg.generate_env, int(cfg.generate_size), seed=int(cfg.generate_seed), path=path
+        )
+    return read_d4rl(path, env_id=cfg.env_id)
+
+
+def make_world_model(
+    cfg: DictConfig,
+    dataset: OfflineDataset,
+    out_dir: Path,
+    *,
+    seed: int = 0,
+    logger=None,
+    device="cpu",
+    progress: bool = True,
+):
+    """Load ``cfg.path`` when set, else train on ``dataset`` and save into ``out_dir``.
+
+    Returns ``(model, report)``; the report is ``{}`` for a loaded model.
+    """
+    if cfg.get("path"):
+        return load_world_model(cfg.path, dataset, device=device), {}
+    kwargs = OmegaConf.to_container(cfg, resolve=True)
+    kwargs.pop("path", None)
+    max_seconds = kwargs.pop("max_seconds", None)
+    model, report = train_world_model(
+        dataset,
+        **kwargs,
+        seed=seed,
+        logger=logger,
+        progress=progress,
+        device=device,
+        max_seconds=max_seconds,
+    )
+    report["path"] = save_world_model(
+        Path(out_dir) / "world_model.pt", model, dataset, config=kwargs
+    )
+    return model, report
 
 
 def resolve_env_id(cfg: DictConfig, dataset: OfflineDataset) -> str:
     """``cfg.env_id``, else the dataset's metadata, else a clear error."""
-    env_id = cfg.get("env_id") or dataset.env_id or cfg.dataset.get("env_id")
+    env_id = cfg.get("env_id") or dataset.env_id or cfg.dataset.get("env_id") or task_env_id(cfg)
     if env_id is None:
         raise ValueError(
             f"the dataset {dataset.path} has no env_id in its metadata: pass "
             "env_id=HalfCheetah-v5 (a gymnasium id)"
         )
     return resolve_gym_id(str(env_id))
-
-
-def dataset_quality(dataset: OfflineDataset) -> str | None:
-    """``random`` / ``medium`` / ... from the metadata or the file name, if it says."""
-    meta = dataset.metadata
-    for text in (
-        meta.get("quality"),
-        meta.get("behavior_policy"),
-        meta.get("name"),
-        os.path.basename(str(dataset.path or "")),
-    ):
-        for quality in QUALITIES:
-            if text and quality in str(text).lower().replace("_", "-"):
-                return quality
-    return None
-
-
-def resolve_algo(algo: DictConfig, env_id: str, dataset: OfflineDataset) -> DictConfig:
-    """Fill MOPO's per-task ``horizon`` and ``penalty_coef`` when they are ``null``."""
-    algo = OmegaConf.create(OmegaConf.to_container(algo, resolve=True))
-    if algo.horizon is not None and algo.penalty_coef is not None:
-        return algo
-    family, quality = env_family(env_id), dataset_quality(dataset)
-    table = algo.get("per_task") or {}
-    horizon, coef = table.get(family, {}).get(quality, algo.get("default_task", [5, 1.0]))
-    if family not in table or quality not in table[family]:
-        log.warning(
-            "no MOPO setting for %s/%s: using H=%s, lambda=%s", family, quality, horizon, coef
-        )
-    algo.horizon = algo.horizon if algo.horizon is not None else int(horizon)
-    algo.penalty_coef = algo.penalty_coef if algo.penalty_coef is not None else float(coef)
-    return algo
 
 
 def make_loss(
@@ -125,27 +136,12 @@ def make_env(algo: DictConfig, model, dataset, loss, env_id: str, batch_size: in
     )
 
 
-def make_logger(cfg: DictConfig, out_dir: str, name: str):
-    from torchrl.record.loggers import get_logger
-
-    kwargs = {}
-    if cfg.type == "wandb":
-        kwargs = {
-            "wandb_kwargs": {
-                "project": cfg.get("project", "torchrl_maple"),
-                "offline": os.environ.get("WANDB_MODE") != "online",
-            }
-        }
-    return get_logger(
-        cfg.type, logger_name=os.path.join(out_dir, "logs"), experiment_name=name, **kwargs
-    )
-
-
 def make_trainer(
     cfg: DictConfig, dataset: OfflineDataset, model, env_id: str, out_dir: str, *, logger=None
 ) -> MapleTrainer:
     """The trainer of ``cfg.algo`` with the standard hooks, wired from the config groups."""
-    algo, tcfg = resolve_algo(cfg.algo, env_id, dataset), cfg.trainer
+    algo, tcfg = OmegaConf.create(OmegaConf.to_container(cfg.algo, resolve=True)), cfg.trainer
+    log.info("%s: H = %s, lambda = %s", algo.name, algo.horizon, algo.penalty_coef)
     bounds = env_action_bounds(env_id)
     torch.manual_seed(int(cfg.seed))
     loss = make_loss(algo, tcfg, dataset.observation_dim, dataset.action_dim, bounds)

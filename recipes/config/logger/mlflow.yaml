@@ -1,0 +1,2 @@
+# torchrl.record.loggers.MLFlowLogger (pip install torchrl_maple[mlflow])
+type: mlflow

@@ -1,0 +1,88 @@
+"""``@recipe(name)``: hydra's ``main`` for ``recipes/<name>.py``, with a clean console.
+
+Every recipe has the same output layout (``recipes/config/hydra/output/recipe.yaml``)::
+
+    outputs/<recipe>/<YYYY-mm-dd_HH-MM-SS>/        (multirun/<recipe>/<time>/<job number>/)
+        .hydra/{config,hydra,overrides}.yaml      the composed config, as the run used it
+        <recipe>.log                              the log lines of the console
+        logs/                                     the TorchRL logger (logger=csv|tensorboard|...)
+        summary.json                              the result (strict JSON)
+        ...                                       the recipe's own files (world_model.pt, ...)
+
+The wrapper checks the chosen logger's optional package before anything else runs (one line
+naming the extra to install), routes log lines through ``tqdm.write`` so that they never break
+a progress bar, and gives ``--help`` a list of the recipe's own config groups only.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_maple.cli.loggers import MissingExtraError, require_logger
+from torchrl_maple.console import tqdm_logging
+
+__all__ = ["recipe", "recipe_groups"]
+_EXTRA_GROUPS: list[str] = []  # groups a recipe takes with `+group=option` (experiment)
+
+
+def recipe_groups(*extra: str) -> str:
+    """The ``--help`` lines of the running recipe's config groups (``group: opt1, opt2``).
+
+    Its defaults list (``hydra.runtime.choices``, hydra's own groups left out) plus the groups
+    it takes with ``+group=option``; the OmegaConf resolver ``${recipe_groups:}``.
+    """
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+
+    choices = HydraConfig.get().runtime.choices
+    groups = [g for g in reversed(list(choices)) if not g.startswith("hydra/") and g != "hydra"]
+    groups += [g for g in (*_EXTRA_GROUPS, *extra) if g not in groups]
+    loader = GlobalHydra.instance().config_loader()
+    lines = []
+    for group in groups:
+        options = ", ".join(sorted(loader.get_group_options(group)))
+        prefix = "+" if group not in choices else ""
+        now = choices.get(group) or "null"
+        lines.append(f"{prefix}{group}: {options}  (now: {now})")
+    return "\n".join(lines) + "\n"
+
+
+if not OmegaConf.has_resolver("recipe_groups"):
+    OmegaConf.register_new_resolver("recipe_groups", recipe_groups, use_cache=False)
+
+
+def _check_start_up(cfg: DictConfig) -> None:
+    """Checks that need no data: the optional logger package."""
+    logger_type = OmegaConf.select(cfg, "logger.type")
+    if logger_type is not None:
+        require_logger(str(logger_type))
+
+
+def recipe(
+    config_name: str, *, config_path: str = "config", extra_groups: tuple[str, ...] = ()
+) -> Callable[[Callable[[DictConfig], object]], Callable[[], object]]:
+    """Decorate a recipe's ``main(cfg)``: ``hydra.main`` on ``<recipe dir>/<config_path>``."""
+    import hydra
+
+    def decorator(fn: Callable[[DictConfig], object]) -> Callable[[], object]:
+        config_dir = str((Path(inspect.getfile(fn)).resolve().parent / config_path).resolve())
+
+        @functools.wraps(fn)
+        def run(cfg: DictConfig):
+            try:
+                _check_start_up(cfg)
+            except MissingExtraError as err:
+                sys.exit(f"error: {err}")
+            with tqdm_logging():
+                return fn(cfg)
+
+        _EXTRA_GROUPS[:] = list(extra_groups)
+        return hydra.main(version_base=None, config_path=config_dir, config_name=config_name)(run)
+
+    return decorator

@@ -1,0 +1,125 @@
+"""The ``task`` config group: one file per dataset, chosen by ``task=`` or the dataset's metadata.
+
+``recipes/config/task/<family>-<quality>.yaml`` holds the env id, the quality and each
+algorithm's per-task rollout length ``H`` and penalty coefficient ``lambda``: MAPLE's (paper
+App. B.3: H = 10, lambda = 0.25 except lambda = 5.0 on HalfCheetah medium-expert and H = 5,
+lambda = 1.0 on Hopper mixed = medium-replay), MAPLE-200's (App. F) and MOPO's (its official
+D4RL configs). The algo configs read them with ``${oc.select:task.<algo>.horizon,<default>}``,
+so ``--cfg job --resolve`` shows the values of an explicit ``task=``.
+
+Without ``task=``, :func:`resolve_task` picks the file from the dataset: env id (metadata, or
+the recipe's ``env_id``) and quality (the metadata's ``quality``, else its ``behavior_policy``,
+else a D4RL-style file name such as ``hopper-medium-replay-v2.hdf5``). A dataset whose task is
+not known (a file named ``data.hdf5``, another env) runs with the algo's defaults after one
+warning.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from torchrl_maple.data import OfflineDataset, env_family
+
+__all__ = ["QUALITIES", "dataset_quality", "task_name", "resolve_task", "task_env_id"]
+log = logging.getLogger(__name__)
+# longest first: "medium-expert" must not be read as "medium"
+QUALITIES = ("medium-expert", "medium-replay", "random", "medium", "expert")
+ALIASES = {"mixed": "medium-replay", "med-expert": "medium-expert", "replay": "medium-replay"}
+
+
+def _quality_in(text: object) -> str | None:
+    text = str(text).lower().replace("_", "-")
+    for quality in QUALITIES:
+        if quality in text:
+            return quality
+    for alias, quality in ALIASES.items():
+        if alias in text:
+            return quality
+    return None
+
+
+def dataset_quality(dataset: OfflineDataset) -> str | None:
+    """``random`` / ``medium`` / ... from the metadata, else from a D4RL-style file name.
+
+    Examples:
+        >>> from types import SimpleNamespace as NS
+        >>> dataset_quality(NS(metadata={}, path="hopper-medium-replay-v2.hdf5"))
+        'medium-replay'
+        >>> dataset_quality(NS(metadata={"behavior_policy": "uniform"}, path="data.hdf5")) is None
+        True
+    """
+    meta = dataset.metadata or {}
+    if meta.get("quality"):
+        return _quality_in(meta["quality"])
+    for text in (meta.get("behavior_policy"), os.path.basename(str(dataset.path or ""))):
+        if text and (quality := _quality_in(text)):
+            return quality
+    return None
+
+
+def task_name(env_id: str | None, quality: str | None) -> str | None:
+    """``("Hopper-v5", "medium-replay") -> "hopper-medium-replay"`` (``None`` if either is).
+
+    Examples:
+        >>> task_name("HalfCheetah-v5", "medium-expert")
+        'halfcheetah-medium-expert'
+    """
+    if not env_id or not quality:
+        return None
+    return f"{env_family(str(env_id))}-{quality}"
+
+
+def task_env_id(cfg: DictConfig) -> str | None:
+    """The env id of the chosen task, if any."""
+    return OmegaConf.select(cfg, "task.env_id", default=None)
+
+
+def _known_tasks() -> list[str]:
+    from hydra.core.global_hydra import GlobalHydra
+
+    if not GlobalHydra.instance().is_initialized():
+        return []
+    return list(GlobalHydra.instance().config_loader().get_group_options("task"))
+
+
+def _load_task(name: str) -> DictConfig:
+    from hydra import compose
+
+    return compose(config_name=f"task/{name}").task
+
+
+def resolve_task(cfg: DictConfig, dataset: OfflineDataset, env_id: str | None) -> str | None:
+    """Set ``cfg.task`` from the dataset when ``task=`` was not given; return the task's name.
+
+    An explicit ``task=`` must match the dataset's env family (a clear error otherwise). Needs
+    the hydra context of a recipe (or ``hydra.initialize_config_dir``) to read the group.
+    """
+    if OmegaConf.select(cfg, "task") is not None:
+        task_env = task_env_id(cfg)
+        if env_id and task_env and env_family(task_env) != env_family(env_id):
+            raise ValueError(
+                f"task={cfg.task.name} is a {task_env} task but the dataset {dataset.path} is "
+                f"{env_id} data: pass task={task_name(env_id, 'medium')} (or another quality), "
+                "or leave task unset to choose it from the dataset"
+            )
+        return str(cfg.task.name)
+    name = task_name(env_id, dataset_quality(dataset))
+    if name is None or name not in _known_tasks():
+        why = "its quality is unknown" if env_id else "its env id is unknown"
+        algo = OmegaConf.select(cfg, "algo.name", default="the algo")
+        log.warning(
+            "dataset %s: no task config (%s; known: <env>-{%s}); %s runs with its default "
+            "H and lambda. Pass task=<name> to choose one.",
+            dataset.path,
+            why if name is None else f"no task/{name}.yaml",
+            ",".join(QUALITIES),
+            algo,
+        )
+        return None
+    with open_dict(cfg):
+        cfg.task = _load_task(name)
+    log.info("task %s (from the dataset's metadata)", name)
+    return name
