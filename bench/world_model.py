@@ -14,6 +14,10 @@ median of measurements at the start and after each ensemble (all in ``matmul_gfl
 The default, one thread timed by its CPU time (``--clock cpu``), measures this code rather than
 the neighbours on a shared machine; every rate, the matmul ceiling included, uses the same clock.
 The per-member loop runs N / 5 rows for 2 steps (E = 200: the same rows), rates scale by rows.
+
+Both precisions run in the same process: ``ensembles`` (and the loop reference) is the float32
+path, ``fast`` the default ``precision="bf16"`` path (products in bfloat16, see docs/speed.md),
+``speedup`` the ratio of the two rates per E; ``bf16_matmul_gflops`` is the bfloat16 ceiling.
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ from torchrl_maple.envs import EnsembleModelEnv, imagine
 from torchrl_maple.modules import GaussianEnsemble
 from torchrl_maple.modules.dynamics import auto_chunk_size
 from torchrl_maple.objectives.dynamics_loss import DynamicsLoss
+from torchrl_maple.precision import DEFAULT_PRECISION, autocast
+from torchrl_maple.trainers.world_model import make_adam
 
 OBS, ACT = 17, 6
 
@@ -49,8 +55,8 @@ def _best_time(fn, repeats: int) -> float:
     return min(times)
 
 
-def matmul_gflops(size: int = 2048, repeats: int = 5) -> float:
-    a, b = torch.randn(size, size), torch.randn(size, size)
+def matmul_gflops(size: int = 2048, repeats: int = 5, dtype=torch.float32) -> float:
+    a, b = torch.randn(size, size, dtype=dtype), torch.randn(size, size, dtype=dtype)
     return 2 * size**3 / _best_time(lambda: a @ b, repeats) / 1e9
 
 
@@ -59,7 +65,9 @@ def _stats() -> DatasetStats:
     return DatasetStats(z(OBS), o(OBS), z(ACT), o(ACT), -o(OBS), o(OBS), -1.0, 1.0, 1, 1, 0, 0, 0)
 
 
-def bench_train(model: GaussianEnsemble, steps: int, batch: int = 256) -> dict:
+def bench_train(
+    model: GaussianEnsemble, steps: int, batch: int = 256, precision: str = "fp32"
+) -> dict:
     e = model.num_members
     td = TensorDict(
         {
@@ -70,11 +78,12 @@ def bench_train(model: GaussianEnsemble, steps: int, batch: int = 256) -> dict:
         [e, batch],
     )
     loss_fn = DynamicsLoss(model)
-    optim = torch.optim.Adam(model.parameters(), lr=1e-3)
+    optim = make_adam(model.parameters(), 1e-3)
 
     def run():
         for _ in range(steps):
-            out = loss_fn(td)
+            with autocast(precision):
+                out = loss_fn(td)
             loss = out["loss_nll"] + out["loss_logvar_bounds"] + out["loss_weight_decay"]
             optim.zero_grad()
             loss.backward()
@@ -88,8 +97,12 @@ def bench_train(model: GaussianEnsemble, steps: int, batch: int = 256) -> dict:
     }
 
 
-def bench_rollout(model: GaussianEnsemble, n: int, horizon: int, chunk: int) -> dict:
-    env = EnsembleModelEnv(model, stats=_stats(), termination="none", chunk_size=chunk)
+def bench_rollout(
+    model: GaussianEnsemble, n: int, horizon: int, chunk: int, precision: str = "fp32"
+) -> dict:
+    env = EnsembleModelEnv(
+        model, stats=_stats(), termination="none", chunk_size=chunk, precision=precision
+    )
     start = TensorDict(
         {"observation": torch.randn(n, OBS), "prev_action": torch.zeros(n, ACT)}, [n]
     )
@@ -138,6 +151,16 @@ def loop_rollout(model: GaussianEnsemble, n: int, horizon: int) -> float:
     return n * horizon / _best_time(run, 1)
 
 
+def _fast_entry(model, big: bool, n: int, h: int, chunk: int | None) -> dict:
+    """The default-precision path on the same model and sizes (``chunk``: that path's own)."""
+    fast = bench_train(model, steps=2 if big else 5, precision=DEFAULT_PRECISION)
+    fast["chunk"] = chunk  # None: the model's auto chunk for this precision
+    roll = bench_rollout(model, n, h, chunk, precision=DEFAULT_PRECISION)
+    fast.update({k: v for k, v in roll.items() if k.startswith("rollout_steps")})
+    fast["rollout_gflops"] = roll["rollout_gflops"]
+    return fast
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
@@ -160,10 +183,14 @@ def main() -> None:
     torch.manual_seed(0)
     result = {
         "matmul_gflops": matmul_gflops(),
+        "bf16_matmul_gflops": matmul_gflops(dtype=torch.bfloat16),
         "threads": torch.get_num_threads(),
         "clock": args.clock,
         "chunk": args.chunk,
         "ensembles": {},
+        "fast": {},
+        "speedup": {},
+        "fast_precision": DEFAULT_PRECISION,
     }
     for e in args.members:
         model = GaussianEnsemble(OBS, ACT, num_members=e)
@@ -172,6 +199,12 @@ def main() -> None:
         entry = bench_train(model, steps=2 if big else 5)
         entry["chunk"] = auto_chunk_size(min(e, 20)) if args.chunk is None else args.chunk
         entry.update(bench_rollout(model, n, h, entry["chunk"]))
+        fast = _fast_entry(model, big, n, h, args.chunk)
+        result["fast"][str(e)] = fast
+        result["speedup"][str(e)] = {
+            "train": fast["train_samples_per_s"] / entry["train_samples_per_s"],
+            "rollout": fast["rollout_steps_per_s"] / entry["rollout_steps_per_s"],
+        }
         n_loop, h_loop = (n, h) if big else (max(n // 5, 1), 2)
         entry["loop_rollout_steps_per_s"] = loop_rollout(model, n_loop, h_loop)
         entry["rollout_vs_loop"] = entry["rollout_steps_per_s"] / entry["loop_rollout_steps_per_s"]

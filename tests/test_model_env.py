@@ -95,8 +95,11 @@ def test_termination_rules_match_hand_made_states():
     assert get_termination("MyTask-v0")(None, None, torch.ones(1, 3)).item()
 
 
-def test_penalty_and_rewards_equal_hand_computation():
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_penalty_and_rewards_equal_hand_computation(precision):
     model = constant_model(logvars=(-1.0, 2.0, -3.0, 0.2))
+    # bf16: the products in bfloat16 (8 bits of mantissa), the std and penalty in float32
+    tol = {} if precision == "fp32" else {"rtol": 1e-2, "atol": 1e-2}
     for over, members in (("all", list(range(E))), ("elites", [1, 3])):
         for coef, clip in ((0.25, 40.0), (2.0, 0.5), (1.0, None)):
             env = EnsembleModelEnv(
@@ -106,6 +109,7 @@ def test_penalty_and_rewards_equal_hand_computation():
                 penalty_coef=coef,
                 penalty_clip=clip,
                 penalty_over=over,
+                precision=precision,
             )
             env.set_seed(7)
             td = env.reset(_start())
@@ -113,7 +117,7 @@ def test_penalty_and_rewards_equal_hand_computation():
             nxt = env.step(td)["next"]
             u = _hand_penalty(model, members)
             u = u if clip is None else u.clamp(0, clip)
-            torch.testing.assert_close(nxt["penalty"], u.expand(6, 1))
+            torch.testing.assert_close(nxt["penalty"], u.expand(6, 1), **tol)
             # the sample: the chosen member's mean + its std * the env RNG's noise
             g = torch.Generator().manual_seed(7)
             torch.randint(2, (6,), generator=g)  # the member draw at reset
@@ -121,7 +125,7 @@ def test_penalty_and_rewards_equal_hand_computation():
             raw = model.trunk.output_layer.bias[:, 0, DO + 1 :].detach()
             lv = (-30.0 + F.softplus(0.5 - F.softplus(0.5 - raw) + 30.0))[td["model_index"]]
             reward = td["model_index"].float() + torch.exp(0.5 * lv[:, 0]) * noise[:, 0]
-            torch.testing.assert_close(nxt["raw_reward"].squeeze(-1), reward)
+            torch.testing.assert_close(nxt["raw_reward"].squeeze(-1), reward, **tol)
             torch.testing.assert_close(nxt["reward"], nxt["raw_reward"] - coef * nxt["penalty"])
             torch.testing.assert_close(nxt["prev_action"], td["action"])
 

@@ -14,6 +14,7 @@ defaults:
 env_id: null            # null: the dataset's metadata (env_id), else dataset.env_id, else the task's
 seed: 0
 device: cpu
+precision: bf16         # bf16 | fp32: mixed precision of ensemble training, rollouts, SAC updates
 threads: 1              # torch.set_num_threads (1 is fastest on a shared 2-core machine)
 progress: true
 resume: false           # true: continue from <checkpoint_dir>/checkpoint.pt (reuse hydra.run.dir)

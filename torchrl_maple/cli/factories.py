@@ -17,6 +17,7 @@ from torchrl_maple.cli.tasks import task_env_id
 from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl, resolve_gym_id
 from torchrl_maple.envs import env_action_bounds, make_model_env
 from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss
+from torchrl_maple.precision import DEFAULT_PRECISION
 from torchrl_maple.trainers import (
     Checkpointing,
     Evaluation,
@@ -101,7 +102,12 @@ def resolve_env_id(cfg: DictConfig, dataset: OfflineDataset) -> str:
 
 
 def make_loss(
-    algo: DictConfig, trainer: DictConfig, obs_dim: int, act_dim: int, bounds: tuple[float, float]
+    algo: DictConfig,
+    trainer: DictConfig,
+    obs_dim: int,
+    act_dim: int,
+    bounds: tuple[float, float],
+    precision: str = DEFAULT_PRECISION,
 ) -> SequenceSACLoss:
     return make_maple_loss(
         obs_dim,
@@ -116,10 +122,20 @@ def make_loss(
         gamma=trainer.gamma,
         alpha_init=trainer.alpha_init,
         target_entropy=trainer.target_entropy,
+        precision=precision,
     )
 
 
-def make_env(algo: DictConfig, model, dataset, loss, env_id: str, batch_size: int, device="cpu"):
+def make_env(
+    algo: DictConfig,
+    model,
+    dataset,
+    loss,
+    env_id: str,
+    batch_size: int,
+    device="cpu",
+    precision: str = DEFAULT_PRECISION,
+):
     """The model env owns lambda, the clip of U, the termination rule and the state bounds."""
     return make_model_env(
         model,
@@ -133,6 +149,7 @@ def make_env(algo: DictConfig, model, dataset, loss, env_id: str, batch_size: in
         member_choice=algo.member_choice,
         action_bounds=env_action_bounds(env_id),
         device=device,
+        precision=precision,
     )
 
 
@@ -144,7 +161,8 @@ def make_trainer(
     log.info("%s: H = %s, lambda = %s", algo.name, algo.horizon, algo.penalty_coef)
     bounds = env_action_bounds(env_id)
     torch.manual_seed(int(cfg.seed))
-    loss = make_loss(algo, tcfg, dataset.observation_dim, dataset.action_dim, bounds)
+    precision = cfg.get("precision", DEFAULT_PRECISION)
+    loss = make_loss(algo, tcfg, dataset.observation_dim, dataset.action_dim, bounds, precision)
     config = MapleConfig(
         horizon=int(algo.horizon),
         rollout_batch_size=tcfg.rollout_batch_size,
@@ -161,7 +179,14 @@ def make_trainer(
         seed=int(cfg.seed),
     )
     env = make_env(
-        algo, model, dataset, loss, env_id, tcfg.rollout_batch_size, cfg.get("device", "cpu")
+        algo,
+        model,
+        dataset,
+        loss,
+        env_id,
+        tcfg.rollout_batch_size,
+        cfg.get("device", "cpu"),
+        precision,
     )
     hooks = [
         HiddenStateRefresh(tcfg.refresh_every),

@@ -27,6 +27,7 @@ from torchrl_maple import keys as K
 from torchrl_maple.data.stats import DatasetStats
 from torchrl_maple.envs.termination import get_termination
 from torchrl_maple.modules.dynamics import GaussianEnsemble
+from torchrl_maple.precision import DEFAULT_PRECISION, autocast, check_precision
 
 
 def default_clip_bounds(stats: DatasetStats) -> tuple[torch.Tensor, torch.Tensor]:
@@ -71,6 +72,8 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         action_bounds: ``(low, high)`` of the action spec (default ``(-1, 1)``).
         chunk_size: rows per ensemble chunk (default: ``auto_chunk_size(E)``).
         device: torch device.
+        precision: ``"bf16"`` (default): the ensemble's products in bfloat16, its log-variance
+            bounds, std, penalty, sample and the next state in float32; ``"fp32"``.
 
     A custom uncertainty penalty: subclass and override :meth:`uncertainty`.
 
@@ -105,9 +108,11 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         action_bounds: tuple[float, float] = (-1.0, 1.0),
         chunk_size: int | None = None,
         device="cpu",
+        precision: str = DEFAULT_PRECISION,
     ):
         batch = torch.Size([] if batch_size is None else _as_size(batch_size))
         super().__init__(model, device=device, batch_size=batch)
+        self.precision = check_precision(precision)
         _check_options(model, stats, penalty_over, member_choice, penalty_coef, penalty_clip)
         self.termination_fn = get_termination(termination)
         self.penalty_coef, self.penalty_clip = float(penalty_coef), penalty_clip
@@ -277,14 +282,16 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         if self.member_choice == "step":
             member = self._draw_members(member.shape)
         elites = self.model.elites.to(self.device) if self.penalty_over == "elites" else None
-        reward, delta, std_norm = self.model.sample_step(
-            obs,
-            act,
-            member,
-            penalty_members=elites,
-            chunk_size=self.chunk_size,
-            generator=self.generator,
-        )
+        with torch.autocast(obs.device.type, enabled=False):
+            reward, delta, std_norm = self.model.sample_step(
+                obs,
+                act,
+                member,
+                penalty_members=elites,
+                chunk_size=self.chunk_size,
+                generator=self.generator,
+                precision=self.precision,  # its own casts; autocast off
+            )
         next_obs = obs + delta
         penalty = self.uncertainty(std_norm)
         terminated = self.termination_fn(obs, act, next_obs).reshape(-1, 1).to(torch.bool)
@@ -359,19 +366,41 @@ def imagine(
     """``H`` imagined steps from every row of ``start_td`` -> TensorDict ``[N, H]`` with ``valid``.
 
     ``start_td=None`` draws the env's ``batch_size`` start states (``reset()``). ``policy`` is
-    any TensorDict module (``None``: uniform random actions). Keys of ``start_td`` beyond the
+    any TensorDict module (``None``: uniform random actions), run under
+    ``autocast(env.precision)`` (bf16: its hidden products in bfloat16; the model step manages
+    its own precision). Keys of ``start_td`` beyond the
     observation (hidden states, ``is_init``) are passed through to the first step; recurrent
     ``("next", key)`` outputs of the policy carry over to the next step.
     ``valid[:, t]`` is True up to and including the first terminal step.
     """
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon}")
+    precision = getattr(env, "precision", "fp32")
+    if policy is not None and precision != "fp32":
+        policy = _Float32Outputs(policy, precision, env.device)
     with torch.no_grad():
         td = env.reset() if start_td is None else env.reset(start_td.clone(False))
         traj = env.rollout(
             horizon, policy, auto_reset=False, tensordict=td, break_when_any_done=False
         )
     return add_valid_mask(traj)
+
+
+class _Float32Outputs:
+    """Run ``policy`` under ``autocast(precision)`` and cast what it writes back to float32, so
+    that the trajectory (actions, hidden states) is float32 whatever the policy's layers do."""
+
+    def __init__(self, policy, precision: str, device):
+        self.policy, self.precision, self.device = policy, precision, device
+
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        with autocast(self.precision, self.device):
+            out = self.policy(tensordict)
+        return out.apply(_float32, filter_empty=False)
+
+
+def _float32(x: torch.Tensor) -> torch.Tensor:
+    return x.float() if x.is_floating_point() and x.dtype != torch.float32 else x
 
 
 def add_valid_mask(traj: TensorDictBase) -> TensorDictBase:

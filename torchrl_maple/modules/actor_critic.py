@@ -19,6 +19,7 @@ from torchrl.data import Bounded
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 
 from torchrl_maple import keys as K
+from torchrl_maple.modules.mixed_precision import Float32Linear
 
 VALUE_CONTEXT = "value_context"
 """Where the critics' context ``z_v`` (the value extractor's output) is written."""
@@ -52,6 +53,14 @@ class _ActorNet(nn.Module):
 
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.head(self.mlp(*inputs))
+
+
+def _float32_output(mlp: MLP) -> MLP:
+    """The MLP's last linear layer as a :class:`Float32Linear` (same parameter names): under
+    bf16 autocast the hidden layers run in bfloat16, the Q value / Gaussian parameters in
+    float32."""
+    mlp[-1] = Float32Linear.from_linear(mlp[-1])
+    return mlp
 
 
 def _check_dims(**dims: int) -> None:
@@ -96,11 +105,13 @@ def make_actor(
         _check_dims(context_dim=context_dim)
         in_keys = [context_key, K.OBSERVATION]
         in_dim += context_dim
-    mlp = MLP(
-        in_features=in_dim,
-        out_features=2 * action_dim,
-        num_cells=list(hidden),
-        activation_class=nn.ReLU,
+    mlp = _float32_output(
+        MLP(
+            in_features=in_dim,
+            out_features=2 * action_dim,
+            num_cells=list(hidden),
+            activation_class=nn.ReLU,
+        )
     )
     net = TensorDictModule(
         _ActorNet(mlp, BoundedGaussianHead()), in_keys=in_keys, out_keys=["loc", "scale"]
@@ -154,4 +165,4 @@ def make_critic(
         in_keys = [context_key, *in_keys]
         in_dim += context_dim
     mlp = MLP(in_features=in_dim, out_features=1, num_cells=list(hidden), activation_class=nn.ReLU)
-    return ValueOperator(mlp, in_keys=in_keys, out_keys=[STATE_ACTION_VALUE])
+    return ValueOperator(_float32_output(mlp), in_keys=in_keys, out_keys=[STATE_ACTION_VALUE])

@@ -17,6 +17,7 @@ from torch import nn
 from torchrl.modules import GRUModule
 
 from torchrl_maple import keys as K
+from torchrl_maple.modules.mixed_precision import Float32Linear
 
 
 class _Concat(nn.Module):
@@ -72,7 +73,7 @@ class ContextExtractor(TensorDictSequential):
             recurrent_backend="pad",
         )
         head = TensorDictModule(
-            nn.Sequential(nn.Linear(hidden_size, context_dim), nn.Tanh()),
+            nn.Sequential(Float32Linear(hidden_size, context_dim), nn.Tanh()),
             in_keys=[features_key],
             out_keys=[context_key],
         )

@@ -23,6 +23,7 @@ from torch.nn import functional as F
 
 from torchrl_maple import keys as K
 from torchrl_maple.modules.ensemble import EnsembleLinear, EnsembleMLP
+from torchrl_maple.precision import check_precision, compute_dtype
 
 PRED_MEAN = "pred_mean"
 """Key of the ensemble's predicted mean ``[B, E, 1 + obs_dim]`` (TensorDict face)."""
@@ -153,8 +154,13 @@ class GaussianEnsemble(nn.Module):
         return self.min_logvar + F.softplus(logvar - self.min_logvar)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``obs [B, do]`` or ``[E, B, do]``, ``act`` alike -> ``(mean, logvar) [E, B, 1 + do]``."""
-        out = self.trunk(self.normalize_inputs(obs, act))
+        """``obs [B, do]`` or ``[E, B, do]``, ``act`` alike -> ``(mean, logvar) [E, B, 1 + do]``.
+
+        Under ``torchrl_maple.precision.autocast("bf16")`` the trunk's products run in bfloat16;
+        its output is cast back to float32 before the log-variance bounds, so ``mean`` and
+        ``logvar`` are always float32.
+        """
+        out = self.trunk(self.normalize_inputs(obs, act)).float()
         mean, logvar = out.split(self.out_dim, dim=-1)
         return mean, self.bound_logvar(logvar)
 
@@ -182,6 +188,7 @@ class GaussianEnsemble(nn.Module):
         chunk_size: int | None = None,
         member_block: int = 20,
         generator: torch.Generator | None = None,
+        precision: str = "fp32",
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One imagined step of ``N`` rows, row ``n`` following member ``member[n]``.
 
@@ -196,11 +203,15 @@ class GaussianEnsemble(nn.Module):
             chunk_size: rows per chunk; default :func:`auto_chunk_size` of the block size.
             member_block: members per block (20).
             generator: optional RNG for the Gaussian noise.
+            precision: ``"fp32"`` or ``"bf16"``: the hidden layers and the output layer's
+                product in bfloat16 (weights cast once per call); the log-variance bounds, the
+                std, the penalty's running max, the sample and the noise stay float32.
 
         Returns:
             ``reward [N, 1]``, ``delta [N, do]`` sampled from the chosen member's Gaussian, and
             ``std_norm [N, 1] = max_i ||exp(lv_i / 2)||_2`` over ``penalty_members`` (unclipped).
         """
+        dtype = compute_dtype(check_precision(precision))
         device = obs.device
         members = torch.arange(self.num_members, device=device)
         if penalty_members is not None:
@@ -211,20 +222,24 @@ class GaussianEnsemble(nn.Module):
         if (pos < 0).any():
             raise ValueError("sample_step: some rows follow a member outside penalty_members")
         layers = self.trunk.linear_layers
-        if penalty_members is None:  # views, no copy
+        if penalty_members is None:  # views, no copy (fp32)
             weights = [(lin.weight, lin.bias) for lin in layers]
         else:
             weights = [(lin.weight[members], lin.bias[members]) for lin in layers]
+        weights = [(w.to(dtype), b.to(dtype)) for w, b in weights]
         n_rows, e = obs.shape[0], members.numel()
         block = max(1, min(int(member_block), e))
-        chunk = auto_chunk_size(block) if chunk_size is None else int(chunk_size)
+        size = torch.finfo(dtype).bits // 8
+        chunk = auto_chunk_size(block, size) if chunk_size is None else int(chunk_size)
         out = obs.new_empty(n_rows, 2 * self.out_dim)
         norm = obs.new_full((n_rows,), -1.0)
-        bufs = [obs.new_empty(block, min(chunk, n_rows), self.hidden) for _ in range(2)]
+        bufs = [
+            obs.new_empty(block, min(chunk, n_rows), self.hidden, dtype=dtype) for _ in range(2)
+        ]
         blocks = [_block_weights(weights, e0, block) for e0 in range(0, e, block)]
         for start in range(0, n_rows, chunk):  # tiling loops: row chunks x member blocks
             rows = slice(start, start + chunk)
-            x = self.normalize_inputs(obs[rows], act[rows])
+            x = self.normalize_inputs(obs[rows], act[rows]).to(dtype)
             for e0, sub in zip(range(0, e, block), blocks):
                 self._block_step(x, sub, bufs, pos[rows] - e0, out[rows], norm[rows])
         mean, logvar = out.split(self.out_dim, dim=-1)
@@ -238,7 +253,7 @@ class GaussianEnsemble(nn.Module):
         n, size = x.shape[0], weights[-1][0].shape[0]
         h = _ensemble_features(x, weights[:-1], bufs, size)
         w_out, b_out = weights[-1]
-        y = torch.baddbmm(b_out, h, w_out)  # [size, n, 2 * out]
+        y = torch.baddbmm(b_out, h, w_out).float()  # [size, n, 2 * out], float32
         logvar = self.bound_logvar(y[..., self.out_dim :])
         torch.maximum(norm, logvar.exp().sum(-1).amax(0), out=norm)
         here = (pos >= 0) & (pos < size)
@@ -252,10 +267,12 @@ class GaussianEnsemble(nn.Module):
             out[idx, self.out_dim :] = logvar[pos[idx], idx]
 
 
-def auto_chunk_size(num_members: int) -> int:
+def auto_chunk_size(num_members: int, element_size: int = 4) -> int:
     """Rows per rollout chunk for a block of ``num_members``: the power of two below
-    ``6400 / E``, in ``[64, 1024]`` (measured here: 20 members -> 256 rows was fastest)."""
-    return int(min(1024, max(64, 2 ** math.floor(math.log2(6400 / max(num_members, 1))))))
+    ``6400 / E`` for float32 activations (``25600 / (E * element_size)`` bytes-wise), in
+    ``[64, 1024]`` (measured here: 20 members -> 256 rows in float32, 512 in bfloat16)."""
+    rows = 25600 / (max(num_members, 1) * max(int(element_size), 1))
+    return int(min(1024, max(64, 2 ** math.floor(math.log2(rows)))))
 
 
 def _block_weights(weights: list, e0: int, size: int) -> list:

@@ -14,6 +14,7 @@ from torchrl_maple import keys as K
 from torchrl_maple.modules.actor_critic import VALUE_CONTEXT, make_actor, make_critic
 from torchrl_maple.modules.context import ContextExtractor
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss
+from torchrl_maple.precision import DEFAULT_PRECISION
 
 
 def make_maple_loss(
@@ -31,6 +32,7 @@ def make_maple_loss(
     alpha_init: float = 1.0,
     target_entropy: float | None = None,
     loss_function: str = "l2",
+    precision: str = DEFAULT_PRECISION,
 ) -> SequenceSACLoss:
     """MAPLE's loss (``context=True``: both GRU extractors) or MOPO's (``context=False``).
 
@@ -43,6 +45,7 @@ def make_maple_loss(
         action_low, action_high: the action bounds of the env.
         gamma, alpha_init, target_entropy, loss_function: the SAC settings
             (:class:`SequenceSACLoss`).
+        precision: ``"bf16"`` (default, mixed precision) or ``"fp32"``.
 
     Examples:
         >>> loss = make_maple_loss(3, 1, hidden_size=32, context_dim=8, action_low=-2.0,
@@ -84,4 +87,5 @@ def make_maple_loss(
         alpha_init=alpha_init,
         target_entropy=target_entropy,
         loss_function=loss_function,
+        precision=precision,
     )

@@ -20,6 +20,12 @@ The loss is a TorchRL :class:`~torchrl.objectives.LossModule` with declared keys
 (``_AcceptedKeys``, ``set_keys``). It drives ``SACLoss`` through its public per-term methods
 (``actor_loss``, ``qvalue_v2_loss``, ``alpha_loss``) because the two terms read *different*
 tensordicts (each with the other's context detached), which ``SACLoss.forward`` cannot do.
+
+``precision="bf16"`` (the default) runs the extractors, the actor and the critics under bf16
+autocast: their hidden products in bfloat16, their output layers (context ``z``, the Gaussian's
+mean and log-std, the Q values) in float32, so the log-probabilities, TD targets, squared errors
+and every reduction are float32; the weights and Adam's state stay float32. The two critics
+run as one batched network (:mod:`torchrl_maple.modules.twin_critic`) in both precisions.
 """
 
 from __future__ import annotations
@@ -37,6 +43,8 @@ from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 from torchrl_maple import keys as K
 from torchrl_maple.modules.actor_critic import VALUE_CONTEXT
 from torchrl_maple.modules.context import ContextExtractor
+from torchrl_maple.modules.twin_critic import install_batched_critics
+from torchrl_maple.precision import DEFAULT_PRECISION, autocast, check_precision
 
 
 def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase, keys=None) -> tuple:
@@ -84,6 +92,25 @@ def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase, keys=N
     return z[:, :-1], z[:, 1:]
 
 
+def zero_padding(steps: TensorDictBase, keys) -> TensorDictBase:
+    """``steps`` with the float inputs of padded (``~valid``) steps set to 0 (a shallow copy).
+
+    Padded steps contribute nothing to the losses whatever they hold; under bf16 on CPU a
+    non-finite value there could still reach a neighbouring row through the bfloat16 product of
+    an odd-width input (its kernel pairs elements across the row end), so the bf16 path zeroes
+    them first.
+    """
+    valid = steps[keys.valid].reshape(steps.shape)
+    out = steps.clone(False)
+    nxt = [(K.NEXT, keys.observation), (K.NEXT, keys.reward)]
+    for key in (keys.observation, keys.action, keys.prev_action, *nxt):
+        value = steps.get(key, None)
+        if value is not None and value.is_floating_point():
+            mask = valid.reshape(*valid.shape, *([1] * (value.dim() - valid.dim())))
+            out.set(key, torch.where(mask, value, torch.zeros((), dtype=value.dtype)))
+    return out
+
+
 class SequenceSACLoss(LossModule):
     """SAC on ``[B, T]`` segments with recurrent context extractors run outside ``SACLoss``.
 
@@ -98,6 +125,7 @@ class SequenceSACLoss(LossModule):
         gamma: discount (paper: 0.99).
         alpha_init: initial entropy temperature (learned).
         loss_function: Q regression loss (``"l2"`` as the SAC baselines).
+        precision: ``"bf16"`` (default) or ``"fp32"`` (see the module doc).
 
     The ``forward`` returns a TensorDict of scalar losses (``loss_actor``, ``loss_qvalue``,
     ``loss_alpha``, summing them and one backward trains every part) and detached diagnostics
@@ -149,9 +177,11 @@ class SequenceSACLoss(LossModule):
         alpha_init: float = 1.0,
         target_entropy: float | None = None,
         loss_function: str = "l2",
+        precision: str = DEFAULT_PRECISION,
     ):
         super().__init__()
         _check_loss_args(policy_context, value_context, gamma)
+        self.precision = check_precision(precision)
         self.policy_context, self.value_context = policy_context, value_context
         self.sac = SACLoss(
             actor,
@@ -165,6 +195,7 @@ class SequenceSACLoss(LossModule):
             scalar_output_mode="exclude",
         )
         self.sac.loss_mask_key = self.tensor_keys.valid
+        install_batched_critics(self.sac)  # Q1, Q2 as one batched network (same maths)
         _ = self.sac.target_entropy  # materialise the lazy buffer: state_dicts match from the start
         self.sac.make_value_estimator(gamma=gamma)
         self.gamma = gamma
@@ -270,9 +301,12 @@ class SequenceSACLoss(LossModule):
         missing = [k for k in self.in_keys if k not in steps.keys(True)]
         if missing:
             raise KeyError(f"segments lack {missing}; build them with make_segments or the trainer")
-        actor_td, critic_td = self.sac_inputs(steps)
-        loss_actor, meta = self.sac.actor_loss(actor_td)
-        loss_q, _ = self.sac.qvalue_v2_loss(critic_td)
+        if self.precision != "fp32":
+            steps = zero_padding(steps, self.tensor_keys)
+        with autocast(self.precision, steps.device):
+            actor_td, critic_td = self.sac_inputs(steps)
+            loss_actor, meta = self.sac.actor_loss(actor_td)
+            loss_q, _ = self.sac.qvalue_v2_loss(critic_td)
         valid = steps[self.tensor_keys.valid].reshape(steps.shape)
         n_valid = valid.sum().clamp_min(1)
         log_prob = meta["log_prob"].reshape(steps.shape)

@@ -7,6 +7,11 @@
   (relative, as the reference); training stops after ``patience`` epochs without any member
   improving (or at ``max_epochs``) and every member's best weights are restored.
 * The elites are the ``k`` members of lowest holdout MSE.
+
+``precision="bf16"`` (the default) runs the ensemble's matrix products in bfloat16 under
+autocast; the master weights, Adam's state, the log-variance bounds, the NLL and its reductions,
+the weight decay and the holdout MSE stay float32. Adam is PyTorch's fused single-kernel Adam
+where the device supports it.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from torchrl_maple import keys as K
 from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.modules.dynamics import GaussianEnsemble
 from torchrl_maple.objectives.dynamics_loss import DynamicsLoss, dynamics_targets
+from torchrl_maple.precision import DEFAULT_PRECISION, autocast, check_precision
 from torchrl_maple.trainers.world_model_io import load_world_model, save_world_model
 
 __all__ = ["holdout_mse", "load_world_model", "save_world_model", "train_world_model"]
@@ -94,13 +100,15 @@ def train_world_model(
     progress: bool = True,
     device="cpu",
     max_seconds: float | None = None,
+    precision: str = DEFAULT_PRECISION,
 ) -> tuple[GaussianEnsemble, dict]:
     """Train a :class:`GaussianEnsemble` on ``dataset``; returns ``(model, report)``.
 
     ``report``: ``holdout_mse`` per member, ``elites``, ``holdout_mse_elites`` (their mean),
     ``target_variance`` per output dim (holdout), ``normalized_mse`` (elite MSE per dim over
     that variance, averaged), ``epochs``, ``seconds``, ``n_train``, ``n_holdout`` and
-    ``history`` (holdout MSE per epoch and member, ``[epochs][E]``).
+    ``history`` (holdout MSE per epoch and member, ``[epochs][E]``). ``precision``:
+    ``"bf16"`` (products in bfloat16, see the module doc) or ``"fp32"``.
 
     Examples:
         >>> from torchrl_maple.data import collect_dataset
@@ -110,6 +118,7 @@ def train_world_model(
         >>> len(report["holdout_mse"]), report["epochs"]
         (3, 2)
     """
+    check_precision(precision)
     if patience < 1 or batch_size < 1 or lr <= 0:
         raise ValueError(
             f"need patience >= 1, batch_size >= 1, lr > 0; got {patience}, {batch_size}, {lr}"
@@ -131,14 +140,14 @@ def train_world_model(
     model.to(device)
     train, hold = train.to(device), hold.to(device)
     loss_fn = DynamicsLoss(model)
-    optim = torch.optim.Adam(model.parameters(), lr=lr)
+    optim = make_adam(model.parameters(), lr, device)
     n_train = train.shape[0]
     boot = torch.randint(n_train, (num_members, n_train), generator=gen).to(device)
     best = _BestWeights(model, holdout_mse(model, hold))
     epoch, stale, history = 0, 0, []
     bar = tqdm(desc="world model", disable=not progress, unit="epoch")
     while stale < patience and (max_epochs is None or epoch < max_epochs):
-        train_loss = _train_epoch(loss_fn, optim, train, boot, batch_size, gen)
+        train_loss = _train_epoch(loss_fn, optim, train, boot, batch_size, gen, precision)
         mse = holdout_mse(model, hold)
         improved = best.update(mse)
         history.append(mse)
@@ -158,7 +167,14 @@ def train_world_model(
     return model, report
 
 
-def _train_epoch(loss_fn, optim, train, boot, batch_size, gen) -> torch.Tensor:
+def make_adam(params, lr: float, device="cpu") -> torch.optim.Adam:
+    """Adam with PyTorch's fused kernel (one pass over all parameters; CPU and CUDA), the same
+    maths as the default ``foreach`` Adam."""
+    kind = torch.device(device).type
+    return torch.optim.Adam(params, lr=lr, fused=kind in ("cpu", "cuda"))
+
+
+def _train_epoch(loss_fn, optim, train, boot, batch_size, gen, precision="fp32") -> torch.Tensor:
     """One pass over every member's (reshuffled) bootstrap sample; mean total loss."""
     e, n = boot.shape
     order = torch.argsort(torch.rand(e, n, generator=gen), dim=1).to(boot.device)
@@ -168,7 +184,8 @@ def _train_epoch(loss_fn, optim, train, boot, batch_size, gen) -> torch.Tensor:
     for start in range(0, n, batch_size):
         idx = boot[:, start : start + batch_size]  # [E, b]
         batch = train[idx.reshape(-1)].reshape(idx.shape)  # [E, b]
-        losses = loss_fn(batch)
+        with autocast(precision, boot.device):  # forward only; backward outside autocast
+            losses = loss_fn(batch)
         loss = losses["loss_nll"] + losses["loss_logvar_bounds"] + losses["loss_weight_decay"]
         optim.zero_grad(set_to_none=True)
         loss.backward()
