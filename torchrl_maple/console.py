@@ -59,17 +59,50 @@ def silence_mujoco_settotalmass() -> bool:
     return True
 
 
+class _TqdmHandler(logging.StreamHandler):
+    """A console handler that writes with ``tqdm.write`` (the bars are redrawn below)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        from tqdm import tqdm
+
+        try:
+            tqdm.write(self.format(record), file=self.stream)
+        except Exception:  # noqa: BLE001 - logging must never raise
+            self.handleError(record)
+
+
+def _is_console(handler: logging.Handler) -> bool:
+    return isinstance(handler, logging.StreamHandler) and not isinstance(
+        handler, (logging.FileHandler, _TqdmHandler)
+    )
+
+
 @contextlib.contextmanager
 def tqdm_logging(*names: str) -> Iterator[None]:
     """Inside the block, the console handlers of root, ``torchrl`` and ``names`` use tqdm.write.
+
+    Every stream handler that is not a file handler is swapped for one with the same stream,
+    level, formatter and filters, and put back at the end.
 
     Examples:
         >>> with tqdm_logging():
         ...     logging.getLogger("torchrl").info("does not break a bar")
     """
-    from tqdm.contrib.logging import logging_redirect_tqdm
-
     loggers = [logging.getLogger(), logging.getLogger("torchrl")]
     loggers += [logging.getLogger(name) for name in names]
-    with logging_redirect_tqdm(loggers=loggers):
+    swapped = []
+    for logger in loggers:
+        for old in [h for h in logger.handlers if _is_console(h)]:
+            new = _TqdmHandler(old.stream)
+            new.setLevel(old.level)
+            new.setFormatter(old.formatter)
+            new.filters = list(old.filters)
+            logger.removeHandler(old)
+            logger.addHandler(new)
+            swapped.append((logger, old, new))
+    try:
         yield
+    finally:
+        for logger, old, new in swapped:
+            logger.removeHandler(new)
+            logger.addHandler(old)
