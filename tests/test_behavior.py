@@ -27,6 +27,7 @@ from torchrl_maple.behavior.manifest import (
     snapshot_file,
 )
 from torchrl_maple.behavior.report import main as report_main
+from torchrl_maple.behavior.report import plot_learning_curves
 from torchrl_maple.data import collect_dataset, env_dims, read_d4rl
 
 PENDULUM = SACConfig(
@@ -261,8 +262,46 @@ def test_recipes_smoke(tmp_path, monkeypatch, capsys):
     assert "suite='atari' is unknown" in capsys.readouterr().err
 
 
-def test_report_figure_of_runs(pendulum_run, tmp_path):
+def _captured_figure(monkeypatch):
+    """Keep the figure a plot writes, to read its lines back."""
+    import matplotlib.figure
+
+    figures = []
+    real = matplotlib.figure.Figure.savefig
+
+    def savefig(fig, path, **kwargs):
+        figures.append(fig)
+        return real(fig, path, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    return figures
+
+
+def test_report_figure_of_runs(pendulum_run, tmp_path, monkeypatch):
+    """The report draws each run's evaluation curve, its target and the published picks."""
+    figures = _captured_figure(monkeypatch)
+    evals = json.loads((pendulum_run["run_dir"] / "evals.json").read_text())["evals"]
     png = report_main([str(pendulum_run["run_dir"]), "--out", str(tmp_path / "c.png")])
-    assert png.stat().st_size > 10_000
+    assert png.is_file() and len(figures) == 1
+    (ax,) = figures[0].axes
+    assert ax.get_title() == "Pendulum-v1"
+    curve = next(line for line in ax.lines if line.get_label() == "evaluation return")
+    assert curve.get_xdata().tolist() == [e["step"] for e in evals]
+    assert curve.get_ydata().tolist() == [e["return_mean"] for e in evals]
+    # two envs, one with a target: its dashed line and the medium / expert snapshot markers
+    hand = [
+        {"step": s, "return_mean": r, "return_std": 1.0, "snapshot": f"s{s}.pt"}
+        for s, r in ((0, 10.0), (1000, 80.0), (2000, 120.0), (3000, 150.0))
+    ]
+    plot_learning_curves({"A-v0": hand, "B-v0": evals}, tmp_path / "d.png", targets={"A-v0": 100})
+    a, b = figures[1].axes
+    assert (a.get_title(), b.get_title()) == ("A-v0", "B-v0")
+    lines = {line.get_label(): line for line in a.lines}
+    assert list(lines["medium target 100"].get_ydata()) == [100, 100]
+    picked = select_snapshots(hand, 100.0)["snapshots"]
+    for name in ("medium", "expert"):
+        point = (lines[name].get_xdata()[0], lines[name].get_ydata()[0])
+        assert point == (picked[name]["step"], picked[name]["return_mean"])
+    assert not any(line.get_label().startswith("medium") for line in b.lines)  # no target
     with pytest.raises(SystemExit, match="evals.json does not exist"):
         report_main([str(tmp_path / "nowhere")])

@@ -1,7 +1,9 @@
-"""Segments cover every valid transition once; buffers sample and stay FIFO."""
+"""Segments cover every valid transition once; the offline buffer samples whole segments
+uniformly; the model pool keeps the last rollout rounds."""
 
 from __future__ import annotations
 
+import pytest
 import torch
 from tensordict import TensorDict
 
@@ -55,16 +57,42 @@ def test_segment_steps_broadcasts_without_touching_storage():
     assert K.POLICY_HIDDEN not in segments["steps"].keys()
 
 
-def test_segment_buffer_samples_segments():
-    segments = make_segments(_flat([9, 6]), 3)
+def test_offline_segment_buffer_samples_whole_stored_segments_uniformly():
+    segments = make_segments(_flat([9, 6, 2]), 3)  # 3 + 2 + 1 = 6 segments
     buffer = make_segment_buffer(segments, batch_size=4)
+    assert len(buffer) == segments.shape[0] == 6
+    torch.manual_seed(0)
     batch = buffer.sample()
     assert batch.shape == (4,) and batch["steps"].shape == (4, 3)
+    # each sampled row is one stored segment, steps, valid mask and start included
+    index = batch["index"]
+    for key in (K.SEGMENT_START, ("steps", K.OBSERVATION), ("steps", K.VALID)):
+        assert torch.equal(batch[key], segments[index][key])
+    # uniform over segments: 6,000 draws, each segment within 5 sigma of 1,000
+    draws = torch.cat([buffer.sample(600)["index"] for _ in range(10)])
+    counts = torch.bincount(draws, minlength=6).float()
+    assert (counts - 1000).abs().max() < 5 * (6000 * (1 / 6) * (5 / 6)) ** 0.5
+    torch.manual_seed(0)
+    assert torch.equal(buffer.sample()["index"], index)  # seeded
 
 
-def test_fifo_buffer_overwrites_oldest():
-    buffer = make_fifo_buffer(capacity=5, batch_size=5)
-    for start in (0, 3, 6):
-        buffer.extend(TensorDict({"x": torch.arange(start, start + 3)}, [3]))
-    assert len(buffer) == 5
-    assert sorted(buffer[:]["x"].tolist()) == [4, 5, 6, 7, 8]
+def test_segment_buffer_needs_segments_or_a_capacity():
+    with pytest.raises(ValueError, match="segments or a capacity"):
+        make_segment_buffer(None, batch_size=4)
+    pool = make_segment_buffer(None, batch_size=4, capacity=10)
+    assert len(pool) == 0
+
+
+def test_model_pool_keeps_the_last_rounds():
+    """MAPLE's pool of 5 rollout rounds: a pool of k rounds' segments holds the last k rounds,
+    and batches draw from those only, uniformly."""
+    round_size, k = 50, 2
+    pool = make_fifo_buffer(capacity=k * round_size, batch_size=400)
+    for r in range(5):
+        pool.extend(TensorDict({"round": torch.full((round_size,), r)}, [round_size]))
+        assert len(pool) == min(r + 1, k) * round_size
+    assert sorted(pool[:]["round"].unique().tolist()) == [3, 4]
+    rounds = pool.sample()["round"]
+    assert set(rounds.tolist()) == {3, 4} and abs((rounds == 4).float().mean() - 0.5) < 0.1
+    with pytest.raises(ValueError, match="capacity and batch_size"):
+        make_fifo_buffer(capacity=0, batch_size=1)

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 import torch
-from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_maple import keys as K
@@ -210,9 +209,17 @@ def test_conservative_policy_always_goes_right():
 
 
 def test_state_is_in_the_tensordict():
-    env = TreasureExplorerEnv(2, world="treasure")
-    td = env.reset()
-    assert isinstance(td, TensorDict) and td[WORLD].tolist() == [2, 2]
+    """The env is stateless: a step reads the world and the step count from the tensordict,
+    so another instance (another fixed world) continues the same episodes."""
+    td = TreasureExplorerEnv(2, world="treasure").reset()
+    assert td[WORLD].tolist() == [2, 2] and td[K.STEP_COUNT].tolist() == [[0], [0]]
+    td[WORLD] = torch.tensor([0, 2])  # ghost, treasure
+    td[K.STEP_COUNT] = torch.tensor([[0], [4]])  # the second episode is at its last decision
+    td[K.ACTION] = torch.tensor([[0.0, 1.0], [0.0, 1.0]])  # up, up
+    out = TreasureExplorerEnv(2, world="nothing").step(td)["next"]
+    assert out[K.REWARD].squeeze(-1).tolist() == [-10.0, 10.0]  # the tensordict's worlds
+    assert out[K.DONE].squeeze(-1).tolist() == [False, True]  # its step counts
+    assert out[WORLD].tolist() == [0, 2]
 
 
 # --- recipe smoke ------------------------------------------------------------------------------
