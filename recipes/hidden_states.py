@@ -23,7 +23,6 @@ from torchrl_maple.cli import recipe
 from torchrl_maple.data import read_d4rl
 from torchrl_maple.deploy import load_policy
 from torchrl_maple.deploy.hidden_states import context_statistics, rollout_contexts
-from torchrl_maple.deploy.spec import run_summary
 from torchrl_maple.envs import default_clip_bounds
 from torchrl_maple.io import atomic_write_json
 from torchrl_maple.trainers.maple import offline_hidden_states
@@ -41,11 +40,10 @@ def _inputs(cfg: DictConfig):
     policy = load_policy(cfg.run_dir)
     if policy.extractor is None:
         raise ValueError(f"{cfg.run_dir} is a {policy.spec.algo} run: no context to visualise")
-    summary = run_summary(policy.run_dir)
-    data_path = cfg.dataset or summary.get("dataset")
+    data_path = cfg.dataset or policy.spec.extra.get("dataset")
     model_path = cfg.world_model or Path(policy.run_dir) / "world_model.pt"
     if not data_path:
-        raise ValueError(f"{policy.run_dir} has no summary.json naming its dataset: pass dataset=")
+        raise ValueError(f"{policy.run_dir} does not name its dataset: pass dataset=FILE")
     dataset = read_d4rl(data_path, env_id=policy.spec.env_id)
     return policy, dataset, load_world_model(model_path, dataset)
 

@@ -151,3 +151,11 @@ def test_maple200_runs_through_the_recipe(halfcheetah_5k, tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["algo"] == "maple200" and summary["config"]["horizon"] == 20
     assert load_policy(tmp_path).spec.algo == "maple200"
+
+
+def test_env_id_from_the_dataset_metadata(halfcheetah_5k, tmp_path):
+    from torchrl_maple.deploy.spec import dataset_env_id
+
+    path, _ = halfcheetah_5k
+    assert dataset_env_id(path) == "HalfCheetah-v5"
+    assert dataset_env_id(tmp_path / "missing.hdf5") is None

@@ -139,6 +139,25 @@ def _linear_shapes(actor_state: dict) -> list[tuple[int, int]]:
     return [tuple(w.shape) for w in weights]
 
 
+def dataset_env_id(path) -> str | None:
+    """The ``env_id`` in a D4RL-format file's metadata (``None`` if absent or unreadable)."""
+    try:
+        import h5py
+
+        from torchrl_maple.data.d4rl_io import _read_metadata
+
+        with h5py.File(path, "r") as f:
+            return _read_metadata(f).get("env_id")
+    except (OSError, ImportError):
+        return None
+
+
+def run_dataset(state: dict, run_dir: str | None) -> str | None:
+    """The dataset file a run was trained on: its summary's, else its config's."""
+    dataset = (state.get("run_config") or {}).get("dataset") or {}
+    return run_summary(run_dir).get("dataset") or dataset.get("path")
+
+
 def _env_id(state: dict, run_dir: str | None, env_id: str | None) -> str | None:
     if env_id:
         return env_id
@@ -153,7 +172,8 @@ def _env_id(state: dict, run_dir: str | None, env_id: str | None) -> str | None:
     ):
         if candidate:
             return str(candidate)
-    return None
+    path = run_dataset(state, run_dir)
+    return dataset_env_id(path) if path and os.path.isfile(path) else None
 
 
 def _env_bounds(env_id: str) -> tuple[int, int, list[float], list[float]]:
@@ -205,6 +225,7 @@ def _maple_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckpoin
         context_dim=int(algo_cfg["context_dim"]) if algo_cfg.get("context") else ctx,
         hidden_size=int(algo_cfg["hidden_size"]) if algo_cfg.get("context") else hidden,
         env_id=env,
+        extra={"dataset": run_dataset(state, run_dir)},
     )
     if algo_cfg and bool(algo_cfg.get("context")) != (extractor_state is not None):
         raise PolicyLoadError(

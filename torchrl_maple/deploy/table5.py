@@ -18,7 +18,6 @@ from tqdm.auto import tqdm
 from torchrl_maple.data import env_family
 from torchrl_maple.deploy.evaluate import evaluate_deployed
 from torchrl_maple.deploy.policy import load_policy
-from torchrl_maple.deploy.spec import run_summary
 
 TABLE5_CASES: list[tuple[str, str, float]] = [
     ("walker2d", "mass", 0.5),
@@ -89,7 +88,7 @@ def run_table5(
                 run_dir=run_dir,
                 algo=policy.spec.algo,
                 label=ALGO_LABELS.get(policy.spec.algo, policy.spec.algo),
-                dataset=run_summary(run_dir).get("dataset"),
+                dataset=policy.spec.extra.get("dataset"),
                 family=family,
                 field=field,
                 factor=factor,
