@@ -1,6 +1,7 @@
 # @package _global_
 # MAPLE-200 (paper Sec. 6.3.2, App. E.2): m = 200 members (142 elites, int(m / 7 * 5)), H = 20,
-# lambda 0.25 (Hopper 1.0); per task (task/*.yaml: maple200), as MAPLE for the rest.
+# lambda 0.25 (Hopper 1.0), per task (task/*.yaml: maple200); HalfCheetah-med-expert and
+# Hopper-medium-replay keep H = 10 (lambda 5.0, 0.25). The rest as MAPLE.
 algo:
   name: maple200
   context: true
