@@ -12,7 +12,7 @@ import torch
 
 from torchrl_maple.data import collect_dataset
 from torchrl_maple.envs import make_model_env, register_termination
-from torchrl_maple.evaluation import evaluate_policy
+from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
 from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import Evaluation, HiddenStateRefresh, MapleConfig, MapleTrainer
 from torchrl_maple.trainers.world_model import train_world_model
@@ -73,16 +73,11 @@ def test_maple_beats_behaviour_and_initial_policy():
         progress=False,
         hooks=[
             HiddenStateRefresh(4),
-            Evaluation("InvertedPendulum-v5", episodes=5, every=8),
+            Evaluation(gym_env_factory("InvertedPendulum-v5", num_envs=5), episodes=5, every=8),
         ],
     )
-    initial = evaluate_policy(
-        trainer.policy,
-        "InvertedPendulum-v5",
-        episodes=5,
-        seed=10_000,
-        hidden_shapes=trainer.policy_hidden_shapes,
-    )["return"]
+    deploy = make_eval_env(gym_env_factory("InvertedPendulum-v5"), loss.policy_recurrent_states)
+    initial = evaluate(trainer.policy, deploy, 5, seed=10_000)["return"]
     summary = trainer.train()
     final = summary["last_return"]
     assert summary["epochs"] == 8

@@ -9,19 +9,22 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from torchrl_maple.checkpoint import CheckpointError, load_checkpoint
 from torchrl_maple.data import collect_dataset
 from torchrl_maple.envs import make_model_env
+from torchrl_maple.evaluation import gym_env_factory
 from torchrl_maple.modules import ContextExtractor
 from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import (
     Checkpointing,
+    Evaluation,
     HiddenStateRefresh,
     LogMetrics,
     MapleConfig,
     MapleTrainer,
-    load_checkpoint,
+    load_trainer,
     offline_hidden_states,
-    save_checkpoint,
+    save_trainer,
 )
 from torchrl_maple.trainers.world_model import train_world_model
 
@@ -124,6 +127,78 @@ def test_batches_mix_real_and_model_segments(pendulum):
     assert mopo.sample_batch().shape == (8, 1)
 
 
+def test_trainer_is_a_torchrl_trainer_with_named_stages(pendulum, tmp_path):
+    from torchrl.trainers import Trainer
+
+    calls = []
+
+    class Spy:
+        def register(self, trainer):
+            self.trainer = trainer
+            trainer.register_op("post_steps_log", self.after_eval)
+            trainer.register_op("checkpoint", self.at_checkpoint)
+
+        def after_eval(self, batch):
+            # after the evaluation (its metrics are there), before logging and checkpoints
+            has_eval = "eval/return" in self.trainer.metrics
+            calls.append(("post_steps_log", self.trainer.epoch, has_eval))
+            return {"custom/answer": 42.0}
+
+        def at_checkpoint(self):
+            written = os.path.isfile(tmp_path / "checkpoint.pt")
+            calls.append(("checkpoint", self.trainer.epoch, written))
+
+    trainer = _trainer(
+        pendulum,
+        epochs=2,
+        hooks=[
+            Checkpointing(str(tmp_path), every=1),
+            Evaluation(gym_env_factory("Pendulum-v1", num_envs=2), episodes=2, every=1),
+            Spy(),
+        ],
+    )
+    assert isinstance(trainer, Trainer)
+    summary = trainer.train()
+    assert calls == [
+        ("post_steps_log", 1, True),
+        ("checkpoint", 1, True),
+        ("post_steps_log", 2, True),
+        ("checkpoint", 2, True),
+    ]
+    assert [m["custom/answer"] for m in trainer.history] == [42.0, 42.0]
+    assert summary["epochs"] == 2 and [c["epoch"] for c in summary["curve"]] == [1, 2]
+    for key in ("last_return", "best_return", "best_epoch", "seconds"):
+        assert key in summary
+    assert summary["last_normalized_score"] is None  # Pendulum has no D4RL reference
+    with pytest.raises(TypeError, match="factory"):
+        Evaluation("Pendulum-v1")
+
+
+def test_collector_rollouts_start_from_the_refreshed_offline_states(pendulum):
+    trainer = _trainer(pendulum)
+    trainer.refresh_hidden_states()
+    rollout = trainer.rollout_round()
+    start = rollout["observation"][:, 0]
+    rows = [int((trainer.data["observation"] == o).all(-1).nonzero()[0]) for o in start]
+    for key in ("policy_hidden", "value_hidden"):
+        stored = trainer.hidden[key][rows]
+        assert stored.abs().sum() > 0  # non-zero states (not a primer's zeros)
+        torch.testing.assert_close(rollout[key][:, 0], stored)
+    torch.testing.assert_close(rollout["prev_action"][:, 0], trainer.data["prev_action"][rows])
+
+
+def test_same_seed_same_parameters_and_summary(pendulum):
+    def run(seed):
+        trainer = _trainer(pendulum, seed=seed, epochs=2, hooks=[HiddenStateRefresh(1)])
+        summary = trainer.train()
+        summary.pop("seconds")
+        return trainer.loss.state_dict(), summary, trainer.history
+
+    (a, sa, ha), (b, sb, hb), (c, _, _) = run(3), run(3), run(4)
+    assert _same(a, b) and sa == sb and ha == hb
+    assert not _same(a, c)
+
+
 def test_rollout_round_before_train_uses_the_env_termination(pendulum):
     # the env alone owns termination: a rule ending every step holds before train() too
     trainer = _trainer(pendulum, termination=lambda o, a, n: torch.ones(n.shape[0], 1, dtype=bool))
@@ -150,27 +225,33 @@ def test_offline_only_and_bad_config(pendulum):
 def test_checkpoint_round_trip(pendulum, tmp_path):
     trainer = _trainer(pendulum, epochs=1)
     trainer.train()
-    path = save_checkpoint(trainer, str(tmp_path / "ck.pt"))
+    path = save_trainer(trainer, str(tmp_path / "ck.pt"))
     assert not [p for p in os.listdir(tmp_path) if ".tmp" in p]
+    payload = load_checkpoint(path, "maple")
+    assert payload["format"] == "torchrl_maple.checkpoint/1" and payload["epoch"] == 1
     other = _trainer(pendulum, seed=1)
     assert not _same(other.loss.state_dict(), trainer.loss.state_dict())
-    load_checkpoint(other, path)
+    load_trainer(other, path)
     assert _same(other.loss.state_dict(), trainer.loss.state_dict())
     assert other.epoch == 1 and other.history == trainer.history
-    a = trainer.optimizers["actor"].state_dict()["state"][0]["exp_avg"]
-    torch.testing.assert_close(other.optimizers["actor"].state_dict()["state"][0]["exp_avg"], a)
+    a = trainer.optimizer.state_dict()["state"][0]["exp_avg"]
+    torch.testing.assert_close(other.optimizer.state_dict()["state"][0]["exp_avg"], a)
     with pytest.raises(FileNotFoundError, match="checkpoint"):
-        load_checkpoint(other, str(tmp_path / "missing.pt"))
+        load_trainer(other, str(tmp_path / "missing.pt"))
+    with pytest.raises(CheckpointError, match="world_model"):
+        load_checkpoint(path, "world_model")
 
 
 def test_killed_run_resumes_from_its_last_checkpoint(pendulum, tmp_path):
     from torchrl.record.loggers import CSVLogger
 
     class Kill:
-        priority = 99  # after the checkpoint
+        def register(self, trainer):
+            self.trainer = trainer
+            trainer.register_op("checkpoint", self)  # after Checkpointing's own op
 
-        def post_epoch(self, trainer, metrics):
-            if trainer.epoch == 2:
+        def __call__(self):
+            if self.trainer.epoch == 2:
                 raise KeyboardInterrupt
 
     ckpt = str(tmp_path / "ckpt")
@@ -182,17 +263,18 @@ def test_killed_run_resumes_from_its_last_checkpoint(pendulum, tmp_path):
     )
     with pytest.raises(KeyboardInterrupt):
         first.train()
-    saved = torch.load(os.path.join(ckpt, "checkpoint_0002.pt"), weights_only=False)
+    saved = load_checkpoint(os.path.join(ckpt, "checkpoint_0002.pt"), "maple")
 
     seen = {}
 
     class Check:
-        priority = 0
+        def register(self, trainer):
+            self.trainer = trainer
+            trainer.register_op("setup", self)  # after Checkpointing's resume
 
-        def pre_epoch(self, trainer):
-            if "state" not in seen:
-                seen["epoch"] = trainer.epoch
-                seen["state"] = _same(trainer.loss.state_dict(), saved["loss"])
+        def __call__(self):
+            seen["epoch"] = self.trainer.epoch
+            seen["state"] = _same(self.trainer.loss.state_dict(), saved["loss"])
 
     logger = CSVLogger("run", log_dir=str(tmp_path / "logs"))
     second = _trainer(

@@ -27,10 +27,14 @@ from torchrl_maple import keys as K
 from torchrl_maple.behavior.agent import make_sac, sac_update
 from torchrl_maple.behavior.manifest import EVALS
 from torchrl_maple.behavior.policy import save_snapshot, squashed_action
-from torchrl_maple.io import atomic_torch_save, atomic_write_json
+from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
+from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
+from torchrl_maple.io import atomic_write_json
 
 log = logging.getLogger(__name__)
 CHECKPOINT = "checkpoint.pt"
+KIND = "behavior_sac"
+"""The checkpoint kind of a behaviour-SAC run (:mod:`torchrl_maple.checkpoint`)."""
 
 
 @dataclasses.dataclass
@@ -177,35 +181,26 @@ class SACTrainer:
 
     # ---- evaluation and snapshots -------------------------------------------------------
     def evaluate(self) -> dict:
-        """Mean and std of the return over ``eval_episodes`` stochastic-action episodes."""
-        import gymnasium as gym
-
-        env = gym.make(self.env_id)
-        gen = torch.Generator().manual_seed(self.cfg.seed + 10_007 + self.step)
-        returns, lengths = [], []
-        for ep in range(self.cfg.eval_episodes):
-            obs, _ = env.reset(seed=self.cfg.seed + 100_003 + 1_000 * ep + self.step)
-            total, length, done = 0.0, 0, False
-            while not done:
-                with torch.no_grad():
-                    act = squashed_action(
-                        self.agent["actor_net"],
-                        torch.as_tensor(obs, dtype=torch.float32),
-                        self.low,
-                        self.high,
-                        gen,
-                    ).numpy()
-                obs, reward, terminated, truncated, _ = env.step(act)
-                total, length, done = total + float(reward), length + 1, terminated or truncated
-            returns.append(total)
-            lengths.append(length)
-        env.close()
+        """Mean and std of the return over ``eval_episodes`` stochastic-action episodes, side by
+        side in a vector env (:func:`torchrl_maple.evaluation.evaluate`, seeded per step)."""
+        episodes = self.cfg.eval_episodes
+        env = make_eval_env(gym_env_factory(self.env_id, num_envs=episodes), prev_action=False)
+        try:
+            out = evaluate(
+                self.agent["actor"],
+                env,
+                episodes,
+                seed=self.cfg.seed + 100_003 + self.step,
+                deterministic=False,
+            )
+        finally:
+            env.close()
         return {
             "step": self.step,
-            "return_mean": float(np.mean(returns)),
-            "return_std": float(np.std(returns)),
-            "episode_length": float(np.mean(lengths)),
-            "episodes": self.cfg.eval_episodes,
+            "return_mean": out["return"],
+            "return_std": out["return_std"],
+            "episode_length": float(np.mean(out["lengths"])),
+            "episodes": episodes,
             "train_time_s": round(self.train_time, 1),
         }
 
@@ -251,16 +246,14 @@ class SACTrainer:
                 "noise": self.noise.get_state(),
             },
         }
-        path = self.run_dir / CHECKPOINT
-        atomic_torch_save(state, path)
-        return path
+        return save_checkpoint(self.run_dir / CHECKPOINT, KIND, state)
 
     def load_checkpoint(self, path: str | Path | None = None) -> bool:
         """Resume from ``path`` (default ``run_dir/checkpoint.pt``); False if there is none."""
         path = Path(path) if path is not None else self.run_dir / CHECKPOINT
         if not path.is_file():
             return False
-        state = torch.load(path, map_location="cpu", weights_only=False)
+        state = load_checkpoint(path, KIND)
         if state["env_id"] != self.env_id:
             raise ValueError(
                 f"checkpoint {path} is for {state['env_id']}, not {self.env_id}; "

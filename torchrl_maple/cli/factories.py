@@ -16,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_maple.cli.tasks import task_env_id
 from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl, resolve_gym_id
 from torchrl_maple.envs import env_action_bounds, make_model_env
+from torchrl_maple.evaluation import gym_env_factory
 from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss
 from torchrl_maple.precision import DEFAULT_PRECISION
 from torchrl_maple.trainers import (
@@ -191,7 +192,7 @@ def make_trainer(
     hooks = [
         HiddenStateRefresh(tcfg.refresh_every),
         Evaluation(
-            env_id,
+            gym_env_factory(env_id, num_envs=tcfg.eval_episodes),
             episodes=tcfg.eval_episodes,
             every=tcfg.eval_every,
             max_steps=tcfg.eval_max_steps,

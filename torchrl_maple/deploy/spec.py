@@ -19,7 +19,10 @@ from pathlib import Path
 
 import torch
 
+from torchrl_maple.checkpoint import FORMAT as CHECKPOINT_FORMAT
+
 MAPLE_FORMAT = "torchrl_maple.maple_checkpoint/1"
+"""The MAPLE trainer checkpoints written before the unified format (still read)."""
 CHECKPOINT_NAMES = ("checkpoints/checkpoint.pt", "checkpoint.pt")
 ACTOR_PREFIX = "sac.actor_network_params."
 EXTRACTOR_PREFIX = "policy_context."
@@ -235,4 +238,19 @@ def _maple_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckpoin
     return PolicyCheckpoint(spec, actor_state, extractor_state, path, run_dir)
 
 
+def _unified_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckpoint:
+    """The one checkpoint format (:mod:`torchrl_maple.checkpoint`): dispatch on its ``kind``
+    (``"maple"`` here; other trainers register a reader under their kind's name)."""
+    kind = state.get("kind")
+    reader = _maple_reader if kind == "maple" else _READERS.get(kind)
+    if reader is None:
+        hint = " (a world model, not a policy)" if kind == "world_model" else ""
+        raise PolicyLoadError(
+            f"{path!r} is a {kind!r} checkpoint{hint}, not a policy checkpoint; a trainer of "
+            "this kind registers its reader with register_policy_reader(kind, fn)"
+        )
+    return reader(state, path, env_id)
+
+
 register_policy_reader(MAPLE_FORMAT, _maple_reader)
+register_policy_reader(CHECKPOINT_FORMAT, _unified_reader)

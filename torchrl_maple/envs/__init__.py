@@ -15,4 +15,5 @@ from torchrl_maple.envs.perturb import register_perturbed_env as register_pertur
 from torchrl_maple.envs.termination import TERMINATION_RULES as TERMINATION_RULES
 from torchrl_maple.envs.termination import get_termination as get_termination
 from torchrl_maple.envs.termination import register_termination as register_termination
+from torchrl_maple.envs.transforms import PrevAction as PrevAction
 from torchrl_maple.envs.treasure import TreasureExplorerEnv as TreasureExplorerEnv

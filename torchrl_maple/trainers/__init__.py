@@ -1,7 +1,11 @@
-"""Trainers: the MAPLE/MOPO trainer, its hooks and checkpoints (and the world model's training)."""
+"""Trainers on TorchRL's ``Trainer``: the offline base, MAPLE/MOPO, their hooks and checkpoints
+(and the world model's training)."""
 
-from torchrl_maple.trainers.checkpoint import load_checkpoint as load_checkpoint
-from torchrl_maple.trainers.checkpoint import save_checkpoint as save_checkpoint
+from torchrl_maple.trainers.base import EpochClock as EpochClock
+from torchrl_maple.trainers.base import OfflineTrainer as OfflineTrainer
+from torchrl_maple.trainers.checkpoint import latest_checkpoint as latest_checkpoint
+from torchrl_maple.trainers.checkpoint import load_trainer as load_trainer
+from torchrl_maple.trainers.checkpoint import save_trainer as save_trainer
 from torchrl_maple.trainers.hooks import Checkpointing as Checkpointing
 from torchrl_maple.trainers.hooks import Evaluation as Evaluation
 from torchrl_maple.trainers.hooks import HiddenStateRefresh as HiddenStateRefresh

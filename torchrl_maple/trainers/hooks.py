@@ -1,122 +1,178 @@
-"""Hooks of :class:`~torchrl_maple.trainers.MapleTrainer`: the parts of Algorithm 1 a user swaps.
-
-A hook is any object with some of ``on_train_start(trainer)``, ``pre_epoch(trainer)``,
-``post_rollout(trainer, rollout) -> rollout``, ``post_epoch(trainer, metrics)`` and
-``on_train_end(trainer)``; hooks run in the order of ``priority`` (lower first). The penalty, the
-termination rule and the state bounds belong to the model env's constructor
-(:func:`~torchrl_maple.envs.make_model_env`): no hook changes them.
+"""Hooks of the offline trainers (:class:`~torchrl_maple.trainers.OfflineTrainer`): TorchRL
+``TrainerHookBase`` objects that register themselves on named stages.
 
 * :class:`HiddenStateRefresh` -- re-infer the offline recurrent states every 4 epochs (B.2.3);
-* :class:`Evaluation` -- deployment in the real env (``evaluate_policy``);
-* :class:`LogMetrics` -- every epoch metric to a TorchRL logger (CSV, TensorBoard, W&B);
-* :class:`Checkpointing` -- atomic checkpoints every K epochs, and resume.
+  ``setup`` and ``post_steps``;
+* :class:`Evaluation` -- deployment in a real env built by an env *factory* (``post_steps``);
+* :class:`LogMetrics` -- every epoch metric to a TorchRL logger (``epoch_end``);
+* :class:`Checkpointing` -- atomic checkpoints every K epochs (``checkpoint``), resume (``setup``).
+
+The penalty, the termination rule and the state bounds belong to the model env's constructor
+(:func:`~torchrl_maple.envs.make_model_env`): no hook changes them. A custom per-epoch op is any
+callable ``op(batch) -> dict | None`` registered with ``trainer.register_op("post_steps_log",
+op)``: it runs after the evaluation and before logging and checkpoints.
 """
 
 from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 
-from torchrl_maple.evaluation import evaluate_policy
-from torchrl_maple.trainers.checkpoint import (
-    LATEST,
-    latest_checkpoint,
-    load_checkpoint,
-    save_checkpoint,
-)
+from torchrl.trainers.trainers import TrainerHookBase
+
+from torchrl_maple.evaluation import evaluate, make_eval_env
+from torchrl_maple.trainers.checkpoint import LATEST, latest_checkpoint, load_trainer, save_trainer
 
 
-class HiddenStateRefresh:
-    """Re-infer the offline data's recurrent states every ``every`` epochs (paper: 4)."""
+def _check_every(name: str, every: int) -> None:
+    if not isinstance(every, int) or every < 1:
+        raise ValueError(f"{name} every must be an int >= 1 epoch, got {every!r}")
 
-    priority = 5
+
+class HiddenStateRefresh(TrainerHookBase):
+    """Re-infer the offline data's recurrent states at start and every ``every`` epochs
+    (paper: 4), before the next rollout round."""
 
     def __init__(self, every: int = 4):
-        if every < 1:
-            raise ValueError(f"refresh every must be >= 1 epoch, got {every}")
+        _check_every("refresh", every)
         self.every = every
-        self._fresh = False
 
-    def pre_epoch(self, trainer) -> None:
-        if trainer.recurrent and (not self._fresh or trainer.epoch % self.every == 0):
-            trainer.refresh_hidden_states()
-            self._fresh = True
+    def register(self, trainer, name: str = "hidden_state_refresh") -> None:
+        self.trainer = trainer
+        trainer.register_op("setup", self.refresh)
+        trainer.register_op("post_steps", self)
+        trainer.register_module(name, self)
+
+    def refresh(self) -> None:
+        if getattr(self.trainer, "recurrent", False):
+            self.trainer.refresh_hidden_states()
+
+    def __call__(self) -> None:
+        trainer = self.trainer
+        if trainer.epoch % self.every == 0 and trainer.epoch < trainer.epochs:
+            self.refresh()
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None
 
 
-class Evaluation:
-    """Deploy the policy in the real env every ``every`` epochs (and after the last).
+class Evaluation(TrainerHookBase):
+    """Deploy the trainer's policy every ``every`` epochs (and after the last) in the env that
+    ``env_factory()`` builds (a TorchRL env, a gymnasium env, or a batched one: e.g.
+    ``gym_env_factory("Hopper-v5", num_envs=10)`` or a perturbed MuJoCo env's factory).
 
-    Writes ``eval/return``, ``eval/return_std`` and ``eval/normalized_score`` into the epoch's
-    metrics.
+    Writes ``eval/return``, ``eval/return_std`` and ``eval/normalized_score`` (``None`` for an
+    env without D4RL reference returns) into the epoch's metrics. The env is wrapped once with
+    what the policy reads (``make_eval_env``: recurrent states, ``is_init``, ``prev_action``).
     """
-
-    priority = 20
 
     def __init__(
         self,
-        env_id: str,
+        env_factory: Callable,
         *,
         episodes: int = 10,
         every: int = 1,
         seed: int = 10_000,
         max_steps: int | None = None,
+        deterministic: bool = True,
+        env_id: str | None = None,
     ):
-        if every < 1 or episodes < 1:
-            raise ValueError(
-                f"evaluation needs every >= 1 and episodes >= 1, got {every}, {episodes}"
+        if isinstance(env_factory, str) or not callable(env_factory):
+            raise TypeError(
+                f"Evaluation needs an env factory (a callable returning an env), got "
+                f"{env_factory!r}; e.g. torchrl_maple.evaluation.gym_env_factory('Hopper-v5')"
             )
-        self.env_id, self.episodes, self.every = env_id, episodes, every
-        self.seed, self.max_steps = seed, max_steps
+        _check_every("evaluation", every)
+        if episodes < 1:
+            raise ValueError(f"evaluation needs episodes >= 1, got {episodes}")
+        self.env_factory, self.episodes, self.every = env_factory, episodes, every
+        self.seed, self.max_steps, self.deterministic = seed, max_steps, deterministic
+        self.env_id, self._env = env_id, None
 
-    def evaluate(self, trainer) -> dict:
-        return evaluate_policy(
-            trainer.policy,
-            self.env_id,
-            episodes=self.episodes,
+    def register(self, trainer, name: str = "evaluation") -> None:
+        self.trainer = trainer
+        trainer.register_op("post_steps", self)
+        trainer.register_op("shutdown", self.close)
+        trainer.register_module(name, self)
+
+    def evaluate(self) -> dict:
+        """One evaluation of the trainer's policy now (``evaluate``'s result)."""
+        if self._env is None:
+            states = getattr(self.trainer, "policy_recurrent_states", {})
+            self._env = make_eval_env(self.env_factory, states)
+        return evaluate(
+            self.trainer.policy,
+            self._env,
+            self.episodes,
             seed=self.seed,
-            hidden_shapes=trainer.policy_hidden_shapes,
             max_steps=self.max_steps,
+            deterministic=self.deterministic,
+            env_id=self.env_id,
         )
 
-    def post_epoch(self, trainer, metrics: dict) -> None:
-        if trainer.epoch % self.every and trainer.epoch != trainer.config.epochs:
+    def __call__(self) -> None:
+        trainer = self.trainer
+        if not trainer.is_due(self.every):
             return
         t0 = time.perf_counter()
-        out = self.evaluate(trainer)
-        metrics["eval/return"] = out["return"]
-        metrics["eval/return_std"] = out["return_std"]
-        metrics["eval/normalized_score"] = out["normalized_score"]
+        out = self.evaluate()
+        trainer.metrics["eval/return"] = out["return"]
+        trainer.metrics["eval/return_std"] = out["return_std"]
+        trainer.metrics["eval/normalized_score"] = out["normalized_score"]
         trainer.phase_seconds["evaluation"] += time.perf_counter() - t0
 
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+            self._env = None
 
-class LogMetrics:
-    """Log each epoch's numeric metrics to a TorchRL logger (``log_scalar(name, value, step)``)."""
+    def state_dict(self) -> dict:
+        return {}
 
-    priority = 80
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None
+
+
+class LogMetrics(TrainerHookBase):
+    """Log each epoch's numeric metrics and phase times to a TorchRL logger (step = epoch)."""
 
     def __init__(self, logger):
         self.logger = logger
 
-    def post_epoch(self, trainer, metrics: dict) -> None:
-        for name, value in metrics.items():
+    def register(self, trainer, name: str = "log_metrics") -> None:
+        self.trainer = trainer
+        trainer.register_op("epoch_end", self)
+        trainer.register_module(name, self)
+
+    def __call__(self) -> None:
+        trainer = self.trainer
+        for name, value in trainer.metrics.items():
             if name != "epoch" and isinstance(value, (int, float)):
                 self.logger.log_scalar(name, float(value), step=trainer.epoch)
         for name, value in trainer.phase_seconds.items():
             self.logger.log_scalar(f"time/{name}", value, step=trainer.epoch)
 
+    def state_dict(self) -> dict:
+        return {}
 
-class Checkpointing:
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None
+
+
+class Checkpointing(TrainerHookBase):
     """Atomic checkpoints every ``every`` epochs (and after the last); ``resume`` continues.
 
     Args:
         directory: where ``checkpoint.pt`` (the latest) is written.
         every: epochs between checkpoints.
         keep_all: also keep ``checkpoint_{epoch:04d}.pt`` of every checkpointed epoch.
-        resume: on train start, restore ``directory/checkpoint.pt`` if it exists.
-        config: anything JSON-like (e.g. the hydra config) stored alongside.
+        resume: at setup, restore ``directory/checkpoint.pt`` if it exists.
+        config: anything JSON-like (e.g. the hydra config) stored alongside (``run_config``).
     """
-
-    priority = 90
 
     def __init__(
         self,
@@ -127,27 +183,35 @@ class Checkpointing:
         resume: bool = False,
         config: dict | None = None,
     ):
-        if every < 1:
-            raise ValueError(f"checkpoint every must be >= 1 epoch, got {every}")
+        _check_every("checkpoint", every)
         self.directory, self.every, self.keep_all = os.fspath(directory), every, keep_all
         self.resume, self.config = resume, config
         self.resumed_from: str | None = None
 
-    def on_train_start(self, trainer) -> None:
+    def register(self, trainer, name: str = "checkpointing") -> None:
+        self.trainer = trainer
+        trainer.register_op("setup", self.maybe_resume)
+        trainer.register_op("checkpoint", self)
+        trainer.register_module(name, self)
+
+    def maybe_resume(self) -> None:
         path = latest_checkpoint(self.directory) if self.resume else None
         if path is not None:
-            load_checkpoint(trainer, path)
+            load_trainer(self.trainer, path)
             self.resumed_from = path
 
-    def post_epoch(self, trainer, metrics: dict) -> None:
-        if trainer.epoch % self.every and trainer.epoch != trainer.config.epochs:
+    def __call__(self) -> None:
+        trainer = self.trainer
+        if not trainer.is_due(self.every):
             return
-        trainer.history.append(metrics)  # the epoch's metrics belong to its checkpoint
-        try:
-            extra = {"run_config": self.config}
-            save_checkpoint(trainer, os.path.join(self.directory, LATEST), extra)
-            if self.keep_all:
-                name = f"checkpoint_{trainer.epoch:04d}.pt"
-                save_checkpoint(trainer, os.path.join(self.directory, name), extra)
-        finally:
-            trainer.history.pop()
+        extra = {"run_config": self.config}
+        save_trainer(trainer, os.path.join(self.directory, LATEST), extra)
+        if self.keep_all:
+            name = f"checkpoint_{trainer.epoch:04d}.pt"
+            save_trainer(trainer, os.path.join(self.directory, name), extra)
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None

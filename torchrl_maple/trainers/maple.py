@@ -1,11 +1,14 @@
-"""The offline model-based trainer of MAPLE and MOPO (paper Algorithm 1, App. B).
+"""The offline model-based trainer of MAPLE and MOPO (paper Algorithm 1, App. B), a TorchRL
+``Trainer`` (:class:`~torchrl_maple.trainers.OfflineTrainer`).
 
-Each epoch: (hooks) -> one rollout round of ``rollout_batch_size`` imagined segments of ``H``
-steps from start states drawn uniformly from the offline data (with that step's stored recurrent
-states and previous action), pushed into a FIFO model pool -> ``steps_per_epoch`` SAC updates on
-batches of segments, a ``real_ratio`` share of them offline -> (hooks: evaluation, logging,
-checkpoints). Penalty, termination, hidden-state refresh, evaluation, logging and checkpoints are
-hooks (:mod:`torchrl_maple.trainers.hooks`) that a user adds, removes or writes.
+Each epoch: one rollout round -- a TorchRL ``Collector`` over the model env
+(``frames_per_batch = N * H``, reset at each round) imagines ``rollout_batch_size`` segments of
+``H`` steps from start states the env draws uniformly from the offline data (with that step's
+stored recurrent states and previous action) -- pushed into a FIFO model pool
+(``batch_process``) -> ``steps_per_epoch`` SAC updates on batches of segments, a ``real_ratio``
+share of them offline (``process_optim_batch``, TorchRL's optimisation stepper, ``SoftUpdate``
+of the target critics on ``post_optim``) -> hidden-state refresh, evaluation, logging and
+checkpoints on their named stages (:mod:`torchrl_maple.trainers.hooks`).
 
 Without context extractors (MOPO) imagined steps are flattened into one-step segments and a
 batch counts transitions, as MOPO's SAC does.
@@ -13,22 +16,21 @@ batch counts transitions, as MOPO's SAC does.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictSequential
-from torchrl.envs.utils import ExplorationType, set_exploration_type
-from tqdm.auto import tqdm
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType
 
 from torchrl_maple import keys as K
 from torchrl_maple.data import make_fifo_buffer, make_segment_buffer, make_segments, segment_steps
 from torchrl_maple.data.d4rl_io import OfflineDataset
-from torchrl_maple.io import atomic_write_json
+from torchrl_maple.envs.model_env import add_valid_mask
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss
+from torchrl_maple.trainers.base import OfflineTrainer
 
 STEP_KEYS = (
     K.OBSERVATION,
@@ -109,22 +111,24 @@ def offline_hidden_states(extractor, data: TensorDictBase, chunk_rows: int = 1_0
     return torch.cat(before)[episode, rank].unsqueeze(1)
 
 
-class MapleTrainer:
-    """Composes data, model env, sequence-SAC loss, buffers, optimizers and hooks.
+class MapleTrainer(OfflineTrainer):
+    """MAPLE (with context extractors) or MOPO (without) on TorchRL's ``Trainer``.
 
     Args:
         dataset: the offline data (``read_d4rl`` or ``collect_dataset``).
-        model_env: an :class:`~torchrl_maple.envs.EnsembleModelEnv` (``None`` only when
-            ``real_ratio == 1``: offline SAC over segments).
-        loss: a :class:`SequenceSACLoss` (with extractors: MAPLE; without: MOPO).
+        model_env: the model env from :func:`~torchrl_maple.envs.make_model_env` with
+            ``batch_size=config.rollout_batch_size`` and ``recurrent_states=loss.recurrent_states``
+            (``None`` only when ``real_ratio == 1``: offline SAC over segments).
+        loss: a :class:`SequenceSACLoss` (:func:`~torchrl_maple.objectives.make_maple_loss`).
         config: a :class:`MapleConfig`.
-        hooks: objects with any of the methods ``on_train_start(trainer)``,
-            ``pre_epoch(trainer)``, ``post_rollout(trainer, rollout) -> rollout``,
-            ``post_epoch(trainer, metrics)``, ``on_train_end(trainer)``; run in the order
-            of their ``priority`` attribute (default 50).
-        output_dir: where ``summary.json`` (and the checkpoint hook's files) go.
+        hooks: hook objects (:mod:`torchrl_maple.trainers.hooks`), registered in order on their
+            named stages; more with ``add_hook`` or ``register_op(stage, op)``.
+        output_dir: where ``summary.json`` goes.
         progress: show a tqdm bar over epochs.
     """
+
+    kind = "maple"
+    collect_phase, update_phase = "model_rollouts", "sac_updates"
 
     def __init__(
         self,
@@ -137,16 +141,14 @@ class MapleTrainer:
         output_dir: str | None = None,
         progress: bool = True,
     ):
-        self.config = config or MapleConfig()
-        cfg = self.config
+        self.config = cfg = config or MapleConfig()
         if model_env is None and cfg.real_ratio < 1.0:
             raise ValueError("a model_env is needed unless real_ratio == 1.0 (offline-only SAC)")
         torch.manual_seed(cfg.seed)
         if model_env is not None:
             _check_model_env(model_env, loss, cfg)
             model_env.set_seed(cfg.seed)
-        self.dataset, self.model_env, self.loss = dataset, model_env, loss
-        self.data = dataset.data
+        self.dataset, self.model_env, self.data = dataset, model_env, dataset.data
         self.recurrent = loss.recurrent
         self.extractors = [loss.policy_context, loss.value_context] if self.recurrent else []
         self.hidden_keys = [e.hidden_key for e in self.extractors]
@@ -156,65 +158,54 @@ class MapleTrainer:
         self.segment_len = cfg.horizon if self.recurrent else 1
         self.n_real = int(round(cfg.batch_size * cfg.real_ratio))
         self.n_model = cfg.batch_size - self.n_real
-        segments = make_segments(self.data, self.segment_len)
-        self.offline_segments = segments
-        self.offline_buffer = make_segment_buffer(segments, max(self.n_real, 1))
+        self.offline_segments = make_segments(self.data, self.segment_len)
+        self.offline_buffer = make_segment_buffer(self.offline_segments, max(self.n_real, 1))
         pool = cfg.model_pool_size * (1 if self.recurrent else cfg.horizon)
         self.model_pool = make_fifo_buffer(pool, max(self.n_model, 1))
-        groups = loss.parameter_groups()
-        self.optimizers = {
-            name: torch.optim.Adam(params, lr=cfg.lr) for name, params in groups.items()
-        }
-        self.target_updater = loss.make_target_updater(cfg.tau)
-        actor = loss.sac.actor_network
-        self.policy = TensorDictSequential(loss.policy_context, actor) if self.recurrent else actor
-        self.policy_hidden_shapes = (
-            {loss.policy_context.hidden_key: loss.policy_context.hidden_shape}
-            if self.recurrent
-            else {}
+        groups = [{"params": p, "name": k} for k, p in loss.parameter_groups().items()]
+        frames = cfg.rollout_batch_size * cfg.horizon
+        super().__init__(
+            loss_module=loss,
+            optimizer=torch.optim.Adam(groups, lr=cfg.lr),
+            sample_batch=self.sample_batch,
+            epochs=cfg.epochs,
+            steps_per_epoch=cfg.steps_per_epoch,
+            collector=self._make_collector(loss, frames) if self.n_model else None,
+            frames_per_epoch=frames if self.n_model else 1,
+            target_net_updater=loss.make_target_updater(cfg.tau),
+            policy=loss.policy,
+            output_dir=output_dir,
+            progress=progress,
+            name="maple" if self.recurrent else "mopo",
         )
-        self.hooks: list = []
+        self.loss = loss
+        self.policy_recurrent_states = loss.policy_recurrent_states
+        self.phase_seconds["hidden_refresh"] = 0.0
+        if self.n_model:
+            self.register_op("batch_process", self._rollout_to_pool)
+        self.register_op("post_optim_complete_log", self._record_q_value)
         for hook in hooks:
-            self.register_hook(hook)
-        self.output_dir = output_dir
-        self.progress = progress
-        self.epoch = 0
-        self.history: list[dict] = []
-        self.phase_seconds = {
-            "model_rollouts": 0.0,
-            "sac_updates": 0.0,
-            "evaluation": 0.0,
-            "hidden_refresh": 0.0,
-        }
+            self.add_hook(hook)
 
-    # ------------------------------------------------------------------ hooks
-    def register_hook(self, hook) -> None:
-        """Add ``hook``; hooks run in order of ``hook.priority`` (lower first, default 50)."""
-        self.hooks.append(hook)
-        self.hooks.sort(key=lambda h: getattr(h, "priority", 50))
-
-    def remove_hook(self, kind: type | str) -> None:
-        """Remove every hook of class ``kind`` (a type or its name)."""
-        name = kind if isinstance(kind, str) else kind.__name__
-        self.hooks = [h for h in self.hooks if type(h).__name__ != name]
-
-    def get_hook(self, kind: type):
-        return next((h for h in self.hooks if isinstance(h, kind)), None)
-
-    def _call(self, stage: str, *args):
-        out = args[0] if args else None
-        for hook in self.hooks:
-            fn = getattr(hook, stage, None)
-            if fn is not None:
-                result = fn(self, *args)
-                if stage == "post_rollout" and result is not None:
-                    args = (result,)
-                    out = result
-        return out
+    def _make_collector(self, loss: SequenceSACLoss, frames: int) -> Collector:
+        """One batch = one rollout round ``[N, H]``: fresh starts at every round, sampled
+        actions, no reset of finished rows (``valid`` masks them)."""
+        return Collector(
+            self.model_env,
+            loss.policy,
+            frames_per_batch=frames,
+            total_frames=-1,
+            reset_at_each_iter=True,
+            exploration_type=ExplorationType.RANDOM,
+            # never add InitTracker/primers: the env writes is_init=False itself, and an
+            # InitTracker would reset the stored non-zero recurrent start states to zero
+            auto_register_policy_transforms=False,
+        )
 
     # ------------------------------------------------------------------ data
     def refresh_hidden_states(self) -> None:
-        """Re-infer both extractors' states over the offline data (App. B.2.3)."""
+        """Re-infer both extractors' states over the offline data (App. B.2.3); the model env
+        draws its start states with them from now on."""
         t0 = time.perf_counter()
         for extractor in self.extractors:
             hidden = offline_hidden_states(extractor, self.data)
@@ -224,18 +215,21 @@ class MapleTrainer:
         self.phase_seconds["hidden_refresh"] += time.perf_counter() - t0
 
     def rollout_round(self) -> TensorDictBase:
-        """One round of imagined rollouts into the model pool; returns the rollout ``[N, H]``.
-
-        The model env draws its ``N`` start states (with their stored recurrent states and
-        previous actions) and owns the penalty, the termination rule and the state bounds.
-        """
-        from torchrl_maple.envs import imagine
-
+        """One round of imagined rollouts (the collector's next batch) into the model pool;
+        returns the rollout ``[N, H]`` with ``valid``."""
         t0 = time.perf_counter()
-        with set_exploration_type(ExplorationType.RANDOM):
-            rollout = imagine(self.model_env, None, self.policy, self.config.horizon)
-        self.model_pool.extend(self.rollout_segments(rollout))
+        batch = self._rollout_to_pool(self.collector.next())
         self.phase_seconds["model_rollouts"] += time.perf_counter() - t0
+        return batch
+
+    def _rollout_to_pool(self, rollout: TensorDictBase) -> TensorDictBase:
+        rollout = add_valid_mask(rollout)
+        self.model_pool.extend(self.rollout_segments(rollout))
+        valid = rollout[K.VALID]
+        self.metrics["rollout/valid_fraction"] = valid.float().mean().item()
+        self.metrics["rollout/reward"] = rollout[K.NEXT_REWARD].squeeze(-1)[valid].mean().item()
+        penalty = rollout[K.NEXT, K.PENALTY].squeeze(-1)[valid]
+        self.metrics["rollout/penalty"] = penalty.mean().item()
         return rollout
 
     def rollout_segments(self, rollout: TensorDictBase) -> TensorDict:
@@ -266,88 +260,33 @@ class MapleTrainer:
 
     # ------------------------------------------------------------------ learning
     def update(self, batch: TensorDictBase) -> TensorDict:
-        """One gradient step of every part (actor + phi_p, critics + phi_v, alpha)."""
-        out = self.loss(batch)
-        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
-        for opt in self.optimizers.values():
-            opt.zero_grad(set_to_none=True)
-        total.backward()
-        for opt in self.optimizers.values():
-            opt.step()
-        self.target_updater.step()
+        """One gradient step of every part (actor + phi_p, critics + phi_v, alpha) and the
+        target update: what one step of ``train()`` does (TorchRL's stepper)."""
+        out = self.optimization_stepper.step(self, batch)
+        self._post_optim_hook()
         return out.detach()
 
-    def train_epoch(self) -> dict:
-        t0 = time.perf_counter()
-        totals = None
-        for _ in range(self.config.steps_per_epoch):
-            out = self.update(self.sample_batch())
-            totals = out if totals is None else totals + out
-        metrics = {f"train/{k}": v.item() / self.config.steps_per_epoch for k, v in totals.items()}
-        metrics["train/q_value"] = self.loss.q_value(self.sample_batch()).item()
-        self.phase_seconds["sac_updates"] += time.perf_counter() - t0
-        return metrics
+    def _record_q_value(self, optim_steps: int, average_losses) -> None:
+        self.metrics["train/q_value"] = self.loss.q_value(self.sample_batch()).item()
 
-    def train(self) -> dict:
-        """Run epochs ``self.epoch .. config.epochs``; returns the summary (also written)."""
-        self._call("on_train_start")
-        name = "maple" if self.recurrent else "mopo"
-        bar = tqdm(
-            total=self.config.epochs,
-            initial=self.epoch,
-            desc=name,
-            unit="epoch",
-            disable=not self.progress,
-        )
-        while self.epoch < self.config.epochs:
-            self._call("pre_epoch")
-            metrics = {"epoch": self.epoch + 1}
-            if self.n_model:
-                rollout = self.rollout_round()
-                valid = rollout[K.VALID]
-                metrics["rollout/valid_fraction"] = valid.float().mean().item()
-                metrics["rollout/reward"] = rollout[K.NEXT_REWARD].squeeze(-1)[valid].mean().item()
-                penalty = rollout[K.NEXT, K.PENALTY].squeeze(-1)[valid]
-                metrics["rollout/penalty"] = penalty.mean().item()
-            metrics.update(self.train_epoch())
-            self.epoch += 1
-            self._call("post_epoch", metrics)
-            self.history.append(metrics)
-            bar.update(1)
-            bar.set_postfix(_postfix(metrics), refresh=False)
-        bar.close()
-        self._call("on_train_end")
-        return self.write_summary()
+    # ------------------------------------------------------------------ state
+    def checkpoint_state(self) -> dict:
+        state = super().checkpoint_state()
+        gen = getattr(self.model_env, "generator", None) if self.model_env is not None else None
+        state["rng"]["env"] = gen.get_state() if gen is not None else None
+        state["config"] = asdict(self.config)
+        return state
 
-    # ------------------------------------------------------------------ results
+    def restore(self, state: dict, path: str = "checkpoint") -> None:
+        super().restore(state, path)
+        gen = getattr(self.model_env, "generator", None) if self.model_env is not None else None
+        if gen is not None and state["rng"].get("env") is not None:
+            gen.set_state(state["rng"]["env"])
+        if self.recurrent:
+            self.refresh_hidden_states()  # the stored states of the restored GRUs
+
     def summary(self) -> dict:
-        scores = [
-            (m["epoch"], m.get("eval/normalized_score"), m.get("eval/return"))
-            for m in self.history
-            if "eval/return" in m
-        ]
-        out = {
-            "epochs": self.epoch,
-            "config": asdict(self.config),
-            "seconds": dict(self.phase_seconds),
-        }
-        if scores:
-            best = max(scores, key=lambda s: s[2])
-            out.update(
-                last_return=scores[-1][2],
-                last_normalized_score=scores[-1][1],
-                best_return=best[2],
-                best_normalized_score=best[1],
-                best_epoch=best[0],
-                curve=[{"epoch": e, "return": r, "normalized_score": s} for e, s, r in scores],
-            )
-        return out
-
-    def write_summary(self) -> dict:
-        summary = self.summary()
-        if self.output_dir is not None:
-            atomic_write_json(summary, os.path.join(self.output_dir, "summary.json"), indent=2)
-        return summary
+        return {**super().summary(), "config": asdict(self.config)}
 
 
 def _check_model_env(env, loss, cfg: MapleConfig) -> None:
@@ -368,14 +307,3 @@ def _check_model_env(env, loss, cfg: MapleConfig) -> None:
             f"the model env does not store the recurrent states {sorted(missing)}: pass "
             "recurrent_states=loss.recurrent_states to make_model_env"
         )
-
-
-def _postfix(metrics: dict) -> dict:
-    names = {
-        "eval/return": "ret",
-        "eval/normalized_score": "score",
-        "rollout/penalty": "pen",
-        "train/q_value": "Q",
-        "train/alpha": "alpha",
-    }
-    return {short: f"{metrics[k]:.3g}" for k, short in names.items() if metrics.get(k) is not None}

@@ -294,16 +294,27 @@ def evaluate(
     """Rolls ``policy`` out in each world; per world the mean return, the mean up-to-now cumulative
     reward at each step (Fig. 6) and the fraction of "up" at each step (Fig. 15).
 
-    ``make_env(world)`` returns a (wrapped) env deploying that world.
+    ``make_env(world)`` returns a (wrapped) batched env deploying that world; the episodes run
+    through the package's one evaluation path (:func:`torchrl_maple.evaluation.evaluate`).
     """
+    from torchrl_maple.evaluation import evaluate as evaluate_env
+
     results = {}
     for world in WORLDS:
         env = make_env(world)
-        with torch.no_grad(), set_exploration_type(exploration):
-            td = env.rollout(_horizon(env), policy, break_when_any_done=False)
+        _horizon(env)
+        out = evaluate_env(
+            policy,
+            env,
+            max(1, env.batch_size.numel()),
+            seed=None,
+            deterministic=exploration == ExplorationType.DETERMINISTIC,
+            keep_rollouts=True,
+        )
+        td = out["rollouts"][0]
         reward = td.get(K.NEXT_REWARD).squeeze(-1)  # [n, H]
         results[world] = {
-            "return": reward.sum(1).mean().item(),
+            "return": out["return"],
             "cumulative": reward.cumsum(1).mean(0).tolist(),
             "up": td.get(K.ACTION)[..., UP].float().mean(0).tolist(),
         }

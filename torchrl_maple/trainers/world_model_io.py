@@ -1,5 +1,6 @@
 """Save and load a trained world model as one file: weights, normaliser, elites, config and a
-fingerprint of the dataset it was trained on."""
+fingerprint of the dataset it was trained on (a ``world_model`` checkpoint of the one format,
+:mod:`torchrl_maple.checkpoint`)."""
 
 from __future__ import annotations
 
@@ -7,13 +8,12 @@ import hashlib
 import logging
 import os
 
-import torch
-
 from torchrl_maple import keys as K
-from torchrl_maple.io import atomic_torch_save
+from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
 from torchrl_maple.modules.dynamics import GaussianEnsemble
 
-FORMAT = "torchrl_maple.world_model/1"
+KIND = "world_model"
+"""The checkpoint kind of world-model files (:mod:`torchrl_maple.checkpoint`)."""
 log = logging.getLogger(__name__)
 
 
@@ -38,15 +38,14 @@ def save_world_model(
     """Write ``model`` (and the fingerprint of ``dataset``, and any ``config``) to ``path``."""
     path = os.fspath(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    payload = {
-        "format": FORMAT,
+    state = {
         "model_config": model.config(),
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "elites": model.elites.cpu().tolist(),
         "fingerprint": dataset_fingerprint(dataset) if dataset is not None else None,
         "config": dict(config or {}),
     }
-    atomic_torch_save(payload, path)
+    save_checkpoint(path, KIND, state)
     return path
 
 
@@ -65,9 +64,7 @@ def load_world_model(
             f"world model file {path!r} not found; train one with "
             "recipes/train_world_model.py or train_world_model()"
         )
-    payload = torch.load(path, map_location="cpu", weights_only=False)
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"{path!r} is not a torchrl_maple world model file (format {FORMAT})")
+    payload = load_checkpoint(path, KIND)
     cfg = payload["model_config"]
     if dataset is not None:
         _check_dataset(path, cfg, payload.get("fingerprint"), dataset, strict_fingerprint)

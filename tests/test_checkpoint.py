@@ -1,0 +1,53 @@
+"""The one checkpoint format: round trip, kinds, clear errors, legacy files, atomic writes."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+import torch
+
+from torchrl_maple.checkpoint import FORMAT, CheckpointError, load_checkpoint, save_checkpoint
+
+
+def test_round_trip_and_kind_check(tmp_path):
+    path = save_checkpoint(tmp_path / "a" / "ck.pt", "maple", {"epoch": 3, "w": torch.ones(2)})
+    assert os.listdir(tmp_path / "a") == ["ck.pt"]  # no temporary file left behind
+    payload = load_checkpoint(path, "maple")
+    assert payload["format"] == FORMAT and payload["kind"] == "maple" and payload["epoch"] == 3
+    assert torch.equal(payload["w"], torch.ones(2)) and "torch" in payload["versions"]
+    assert load_checkpoint(path, ("world_model", "maple"))["epoch"] == 3
+    with pytest.raises(CheckpointError, match="'maple' checkpoint, not world_model"):
+        load_checkpoint(path, "world_model")
+    with pytest.raises(ValueError, match="reserved"):
+        save_checkpoint(tmp_path / "b.pt", "maple", {"kind": "x"})
+
+
+def test_bad_files_fail_clearly(tmp_path):
+    with pytest.raises(FileNotFoundError, match="missing.pt"):
+        load_checkpoint(tmp_path / "missing.pt")
+    (tmp_path / "text.pt").write_text("not a checkpoint")
+    with pytest.raises(CheckpointError, match="cannot read"):
+        load_checkpoint(tmp_path / "text.pt")
+    torch.save({"format": "someone-else/1"}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a torchrl_maple checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+
+
+def test_legacy_world_model_files_still_load(tmp_path):
+    from torchrl_maple.modules import GaussianEnsemble
+    from torchrl_maple.trainers.world_model_io import load_world_model
+
+    model = GaussianEnsemble(3, 1, num_members=2, num_elites=1, hidden=4, layers=1)
+    legacy = {
+        "format": "torchrl_maple.world_model/1",
+        "model_config": model.config(),
+        "state_dict": model.state_dict(),
+        "elites": model.elites.tolist(),
+        "fingerprint": None,
+        "config": {},
+    }
+    torch.save(legacy, tmp_path / "old.pt")
+    loaded = load_world_model(tmp_path / "old.pt")
+    for key, value in model.state_dict().items():
+        assert torch.equal(loaded.state_dict()[key], value)
