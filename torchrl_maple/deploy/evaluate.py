@@ -12,7 +12,7 @@ import math
 
 from torchrl_maple.deploy.policy import DeployedPolicy
 from torchrl_maple.envs.perturb import parse_perturbation, perturbation_name, register_perturbed_env
-from torchrl_maple.evaluation import evaluate_policy
+from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
 
 
 def strict_json(obj):
@@ -41,7 +41,7 @@ def evaluate_deployed(
     Args:
         perturb: a changed-dynamics spec (``"gravity:0.5"``, ``["mass:1.5", "friction:0.5"]``;
             :func:`~torchrl_maple.envs.perturb.parse_perturbation`), checked before any episode.
-        seed: episode ``i`` is reset with seed ``seed + i``.
+        seed: the ``episodes`` envs (side by side) are seeded ``seed, seed + 1, ...``.
 
     Returns:
         ``return``, ``return_std``, ``normalized_score`` (``None`` without D4RL references),
@@ -55,15 +55,20 @@ def evaluate_deployed(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     hidden = {policy.hidden_key: policy.hidden_shape} if policy.hidden_key else {}
-    out = evaluate_policy(
-        policy.module,
-        register_perturbed_env(env_id, terms),
-        episodes=episodes,
-        seed=seed,
-        hidden_shapes=hidden,
-        max_steps=max_steps,
-        deterministic=deterministic,
-    )
+    factory = gym_env_factory(register_perturbed_env(env_id, terms), num_envs=episodes)
+    env = make_eval_env(factory, hidden)
+    try:
+        out = evaluate(
+            policy.module,
+            env,
+            episodes,
+            seed=seed,
+            max_steps=max_steps,
+            deterministic=deterministic,
+            env_id=env_id,
+        )
+    finally:
+        env.close()
     out.update(
         episodes=episodes,
         perturb=terms,

@@ -182,7 +182,7 @@ def register_perturbed_env(env_id: str, perturb=None) -> str:
     """Register the perturbed env with gymnasium and return its id.
 
     The id is ``"torchrl_maple/<Env>-<name>-v<k>"`` (``torchrl_maple/Hopper-friction0.5-v5``), so
-    that code taking a gymnasium id (``gym.make_vec``, ``evaluate_policy``, ``GymEnv``) deploys
+    that code taking a gymnasium id (``gym.make_vec``, ``gym_env_factory``, ``GymEnv``) deploys
     in the changed dynamics, and the env family (for D4RL scores) is still ``hopper``. Without a
     perturbation the original id is returned.
     """
