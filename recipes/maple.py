@@ -5,6 +5,7 @@
     python recipes/maple.py dataset.path=FILE world_model.path=outputs/.../world_model.pt
     python recipes/maple.py dataset.path=FILE task=hopper-medium-replay  # per-task H, lambda
     python recipes/maple.py +experiment=smoke                      # < 1 min on 2 cores
+    python recipes/maple.py dataset.path=FILE budget=cpu           # smoke, paper; budget.updates=N
     python recipes/maple.py dataset.path=FILE resume=true hydra.run.dir=<the killed run's dir>
 
 Without ``world_model.path`` the ensemble is trained first (``recipes/train_world_model.py``'s
@@ -34,11 +35,37 @@ from torchrl_maple.cli import (
     resolve_env_id,
     resolve_task,
 )
+from torchrl_maple.baselines import BASELINES, benchmark_summary, maple_schedule, resolve_budget
 from torchrl_maple.io import atomic_write_json
+
+
+def apply_budget(cfg: DictConfig, overrides: list[str] = ()) -> DictConfig:
+    """Set epochs x steps per epoch = ``budget.updates`` and the budget's evaluation cadence,
+    batch, trainer / world-model / algo overrides; command-line ``a.b=v`` overrides still win."""
+    if cfg.algo.name in BASELINES:
+        raise ValueError(
+            f"algo={cfg.algo.name} is a model-free baseline: run recipes/offline.py "
+            f"algo={cfg.algo.name}"
+        )
+    if cfg.get("budget") is None:
+        return cfg
+    b = resolve_budget(OmegaConf.to_container(cfg.budget, resolve=True), cfg.algo.name)
+    steps = b["steps_per_epoch"] or int(cfg.trainer.steps_per_epoch)
+    trainer = {**b["trainer"], **maple_schedule(b["updates"], steps, b["eval_every"])}
+    for key in ("eval_episodes", "eval_max_steps", "batch_size"):
+        if b[key] is not None:
+            trainer[key] = b[key]
+    patch = {"trainer": trainer, "algo": b["algo"]}
+    if not cfg.world_model.get("path"):
+        patch["world_model"] = b["world_model"]
+    dotted = [o.lstrip("+~") for o in overrides if "." in o.split("=", 1)[0]]
+    dotted = [o for o in dotted if not o.startswith(("hydra.", "budget."))]
+    return OmegaConf.merge(cfg, patch, OmegaConf.from_dotlist(dotted))
 
 
 @recipe("maple", extra_groups=("experiment",))
 def main(cfg: DictConfig) -> dict:
+    cfg = apply_budget(cfg, list(HydraConfig.get().overrides.task))
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     t0 = time.perf_counter()
@@ -77,6 +104,16 @@ def main(cfg: DictConfig) -> dict:
     summary["seconds"]["world_model"] = world_model_seconds
     summary["seconds"]["total"] = time.perf_counter() - t0
     summary["resolved_config"] = OmegaConf.to_container(cfg, resolve=True)
+    summary = benchmark_summary(
+        summary,
+        algo=cfg.algo.name,
+        seed=int(cfg.seed),
+        budget=cfg.budget.name if cfg.get("budget") is not None else None,
+        env_id=env_id,
+        dataset=dataset,
+        task=task,
+        steps_per_epoch=int(cfg.trainer.steps_per_epoch),
+    )
     atomic_write_json(summary, out / "summary.json")
     return summary
 

@@ -8,6 +8,7 @@ defaults:
   - trainer: default
   - logger: csv
   - task: null                  # null: from the dataset's metadata (env id + quality)
+  - budget: null                # smoke | cpu | paper: gradient steps, evaluation (docs/baselines.md)
   - override hydra/output: recipe
   - override hydra/help: recipe
   - _self_

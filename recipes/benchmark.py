@@ -1,0 +1,164 @@
+"""The benchmark sweep: tasks x algos x seeds on one budget, through a hydra launcher.
+
+    python recipes/benchmark.py tasks=[halfcheetah-medium,hopper-medium,walker2d-medium] \
+        algos=[maple,mopo,iql,cql,td3bc,bc] seeds=[0,1,2] budget=cpu root=DIR
+    python recipes/benchmark.py ... hydra/launcher=submitit_slurm hydra.launcher.partition=P
+
+Collects the missing datasets (``recipes/collect.py``'s machinery, 200,000 transitions at
+budget=cpu), trains one world model per (task, seed, ensemble setting), runs every algorithm
+(``recipes/maple.py`` / ``recipes/offline.py``) as launcher jobs with one torch thread each,
+and writes ``DIR/<task>/<algo>/seed_<S>/summary.json`` and the report ``DIR/report``. A rerun
+skips finished runs and resumes killed ones from their checkpoints.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from torchrl_maple.baselines import resolve_budget
+from torchrl_maple.baselines.sweep import (
+    Job,
+    check_sweep,
+    dataset_path,
+    execute,
+    parse_task,
+    run_jobs,
+    world_model_jobs,
+)
+from torchrl_maple.io import atomic_write_json
+
+RECIPES = Path(__file__).resolve().parent
+
+
+def collect_missing(cfg: DictConfig, dataset_dir: Path, size: int) -> list[str]:
+    """Collect each task's dataset from the shipped snapshots unless the file exists."""
+    from torchrl_maple.behavior.datasets import collect_quality
+
+    made = []
+    missing = [t for t in cfg.tasks if not dataset_path(dataset_dir, t).exists()]
+    for task in tqdm(missing, desc="datasets", unit="dataset", disable=not missing):
+        _, quality, env_id = parse_task(task)
+        path = dataset_path(dataset_dir, task)
+        collect_quality(
+            env_id, quality, size, seed=int(cfg.dataset_seed), path=path, progress=False
+        )
+        made.append(str(path))
+    return made
+
+
+def _forwarded(hydra_cfg) -> tuple[list[str], list[str]]:
+    """(budget overrides for every job, launcher overrides for the stage's multirun)."""
+    task = list(hydra_cfg.overrides.task)
+    budget = [f"budget={hydra_cfg.runtime.choices['budget']}"]
+    budget += [o for o in task if o.lstrip("+~").startswith("budget.")]
+    launcher = [
+        o for o in hydra_cfg.overrides.hydra if o.startswith(("hydra/launcher=", "hydra.launcher."))
+    ]
+    return budget, launcher
+
+
+def launch(stage: str, jobs: list[Job], cfg: DictConfig, launcher: list[str]) -> None:
+    """Run the unfinished ``jobs`` as one hydra multirun (``stage=job``) on the launcher."""
+    todo = [j for j in jobs if not j.finished()]
+    if not todo:
+        return
+    root = Path(cfg.root)
+    plan = root / ".benchmark" / f"{stage}.json"
+    atomic_write_json([j.to_dict() for j in todo], plan)
+    choice = HydraConfig.get().runtime.choices["hydra/launcher"]
+    extra = [f"hydra.launcher.n_jobs={int(cfg.n_jobs)}"] if choice == "joblib" else []
+    cmd = [
+        sys.executable,
+        str(Path(__file__).resolve()),
+        "--multirun",
+        "stage=job",
+        f"plan={plan}",
+        "job=" + ",".join(str(i) for i in range(len(todo))),
+        f"root={root}",
+        f"hydra.sweep.dir={root / '.benchmark' / stage}",
+        *launcher,
+        *extra,
+    ]
+    subprocess.run(cmd, check=False)
+
+
+def run_one(cfg: DictConfig) -> dict:
+    jobs = json.loads(Path(cfg.plan).read_text())
+    return execute(Job(**jobs[int(cfg.job)]))
+
+
+def plan_and_run(cfg: DictConfig) -> dict:
+    check_sweep(list(cfg.tasks), list(cfg.algos), list(cfg.seeds))
+    budget = OmegaConf.to_container(cfg.budget, resolve=True)
+    for algo in cfg.algos:
+        resolve_budget(budget, algo)  # a clear error for a bad budget before any work
+    root = Path(cfg.root).resolve()
+    t0 = time.perf_counter()
+    dataset_dir = Path(cfg.dataset_dir) if cfg.dataset_dir else root / "datasets"
+    size = int(cfg.dataset_size or budget.get("dataset_size") or 200_000)
+    collected = collect_missing(cfg, dataset_dir, size)
+    budget_args, launcher = _forwarded(HydraConfig.get())
+
+    def wm_args(setting: str) -> list[str]:
+        wm = resolve_budget(budget, setting)["world_model"]
+        return [f"world_model.{k}={v}" for k, v in wm.items()] + ["progress=false", "threads=1"]
+
+    def run_args(algo: str) -> list[str]:
+        return [*budget_args, "progress=false", "threads=1"]
+
+    common = (
+        root,
+        list(cfg.tasks),
+        list(cfg.algos),
+        [int(s) for s in cfg.seeds],
+        dataset_dir,
+        RECIPES,
+    )
+    stages = {
+        "world_models": world_model_jobs(*common, wm_args),
+        "runs": run_jobs(*common, run_args),
+    }
+    for stage, jobs in stages.items():
+        launch(stage, jobs, cfg, launcher)
+    jobs = [j for js in stages.values() for j in js]
+    failed = [j for j in jobs if not j.finished()]
+    summary = {
+        "datasets_collected": collected,
+        "jobs": len(jobs),
+        "failed": [{"name": j.name, "log": str(Path(j.directory) / "job.log")} for j in failed],
+        "seconds": time.perf_counter() - t0,
+        "budget": budget.get("name"),
+    }
+    if cfg.report and any(j.finished() for j in stages["runs"]):
+        from torchrl_maple.report import write_report
+
+        summary["report"] = {k: str(v) for k, v in write_report(root, root / "report").items()}
+    atomic_write_json(summary, root / "benchmark.json")
+    if failed:
+        raise RuntimeError(
+            f"{len(failed)} of {len(jobs)} jobs failed, e.g. {failed[0].name}: "
+            f"see {Path(failed[0].directory) / 'job.log'}; rerun to resume them"
+        )
+    return summary
+
+
+@hydra.main(version_base=None, config_path="config", config_name="benchmark")
+def main(cfg: DictConfig) -> dict:
+    if cfg.stage == "job":
+        return run_one(cfg)
+    if cfg.stage != "plan":
+        raise ValueError(f"stage={cfg.stage!r} is internal: leave it out")
+    return plan_and_run(cfg)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,7 @@
+# Behaviour cloning on TorchRL's BCLoss (MSE, deterministic tanh policy): recipes/offline.py algo=bc.
+# CORL's algorithms/offline/any_percent_bc.py with frac = 1 (all the data).
+name: bc
+kind: offline
+hparams:
+  actor_lr: 3.0e-4
+  hidden: [256, 256]

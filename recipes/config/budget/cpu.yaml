@@ -1,0 +1,10 @@
+# The papers' budgets: 1M gradient steps (CORL: evaluation every 5,000 steps, 10 episodes);
+# MAPLE/MOPO: 1000 epochs x 1000 steps, evaluation every epoch (paper App. B).
+name: cpu
+updates: null
+eval_episodes: null
+dataset_size: 200000
+algos:
+  default: {updates: 1000000, eval_every: 5000, eval_episodes: 10}
+  maple: {updates: 1000000, steps_per_epoch: 1000, eval_every: 1000, eval_episodes: 10}
+  mopo: {updates: 1000000, steps_per_epoch: 1000, eval_every: 1000, eval_episodes: 10}

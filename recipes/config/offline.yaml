@@ -1,0 +1,18 @@
+# Model-free offline baselines on TorchRL's losses (docs/baselines.md):
+#   python recipes/offline.py algo=iql|cql|td3bc|bc dataset.path=FILE [seed=S] [budget=cpu]
+defaults:
+  - dataset: default
+  - algo: iql
+  - budget: cpu
+  - logger: csv
+  - _self_
+env_id: null            # null: the dataset's metadata (env_id), else dataset.env_id
+seed: 0
+threads: 1              # torch.set_num_threads
+progress: true
+resume: false           # true: continue from <run dir>/checkpoints/checkpoint.pt
+batch_size: 256         # CORL's batch size (a budget may set its own)
+eval_max_steps: null    # null: the env's time limit (a budget may set its own)
+hydra:
+  run:
+    dir: outputs/offline/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}

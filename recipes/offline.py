@@ -1,0 +1,105 @@
+"""Model-free offline baselines (IQL, CQL, TD3+BC, BC) on TorchRL's losses, on the same
+datasets, evaluation, loggers and budgets as MAPLE (docs/baselines.md).
+
+    python recipes/offline.py algo=iql dataset.path=FILE [seed=S] [budget=cpu|smoke|paper]
+    python recipes/offline.py algo=td3bc dataset.path=FILE budget.updates=20000 hydra.run.dir=DIR
+    python recipes/offline.py algo=cql dataset.path=FILE resume=true hydra.run.dir=<killed run>
+
+Writes into hydra's output directory: ``logs/`` (TorchRL logger, CSV by default),
+``checkpoints/checkpoint.pt`` (every evaluation; ``resume=true`` continues from it) and
+``summary.json`` (last/best return and normalized score, curve over gradient updates, seconds,
+task, algo, seed, budget, env_id, dataset, updates).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from utils import action_bounds, make_dataset, make_logger, resolve_env_id
+
+from torchrl_maple.baselines import (
+    BASELINES,
+    OfflineConfig,
+    OfflineTrainer,
+    benchmark_summary,
+    make_baseline,
+    resolve_budget,
+)
+from torchrl_maple.io import atomic_write_json
+
+
+def check_algo(cfg: DictConfig) -> str:
+    name = cfg.algo.name
+    if name not in BASELINES or cfg.algo.get("kind") != "offline":
+        raise ValueError(
+            f"algo={name} is not a model-free baseline: recipes/offline.py runs "
+            f"algo={'|'.join(BASELINES)}; MAPLE and MOPO run through recipes/maple.py algo={name}"
+        )
+    return name
+
+
+def make_offline_trainer(cfg: DictConfig, dataset, env_id: str, out: Path, budget: dict):
+    """The baseline of ``cfg.algo`` on ``dataset`` with the schedule of ``budget``."""
+    name = cfg.algo.name
+    stats = dataset.stats
+    baseline = make_baseline(
+        name,
+        dataset.observation_dim,
+        dataset.action_dim,
+        action_bounds=action_bounds(env_id),
+        obs_mean=stats.obs_mean,
+        obs_std=stats.obs_std,
+        hparams=OmegaConf.to_container(cfg.algo.hparams, resolve=True),
+    )
+    config = OfflineConfig(
+        updates=budget["updates"],
+        batch_size=budget["batch_size"] or int(cfg.batch_size),
+        eval_every=budget["eval_every"],
+        eval_episodes=budget["eval_episodes"] or 10,
+        eval_max_steps=budget["eval_max_steps"] or cfg.get("eval_max_steps"),
+        seed=int(cfg.seed),
+    )
+    return OfflineTrainer(
+        dataset,
+        baseline,
+        config,
+        env_id,
+        logger=make_logger(cfg.logger, str(out), name),
+        checkpoint_path=out / "checkpoints" / "checkpoint.pt",
+        resume=bool(cfg.resume),
+        progress=bool(cfg.progress),
+    )
+
+
+@hydra.main(version_base=None, config_path="config", config_name="offline")
+def main(cfg: DictConfig) -> dict:
+    name = check_algo(cfg)
+    budget = resolve_budget(OmegaConf.to_container(cfg.budget, resolve=True), name)
+    torch.set_num_threads(int(cfg.threads))
+    out = Path(HydraConfig.get().runtime.output_dir)
+    t0 = time.perf_counter()
+    dataset = make_dataset(cfg.dataset, out)
+    env_id = resolve_env_id(cfg, dataset)
+    trainer = make_offline_trainer(cfg, dataset, env_id, out, budget)
+    summary = trainer.train()
+    summary["seconds"]["total"] = time.perf_counter() - t0
+    summary["behavior_return"] = dataset.stats.return_mean
+    summary = benchmark_summary(
+        summary,
+        algo=name,
+        seed=int(cfg.seed),
+        budget=budget["name"],
+        env_id=env_id,
+        dataset=dataset,
+    )
+    atomic_write_json(summary, out / "summary.json")
+    return summary
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,183 @@
+"""IQL, CQL, TD3+BC and BC on TorchRL's losses: parameter isolation, learning, config sync."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_maple.baselines import (
+    BASELINES,
+    DEFAULTS,
+    OfflineConfig,
+    OfflineTrainer,
+    make_baseline,
+)
+
+SMALL = {
+    "iql": {"hidden": [32, 32]},
+    "cql": {"hidden": [32, 32], "actor_hidden": [32, 32], "num_random": 4, "actor_lr": 3e-4},
+    "td3bc": {"hidden": [32, 32]},
+    "bc": {"hidden": [32, 32]},
+}
+ENV, GAINS, NOISE = "InvertedPendulum-v5", np.array([1.0, 20.0, 2.0, 2.0]), 2.0
+
+
+def _batch(n=64, obs_dim=4, act_dim=1, seed=0) -> TensorDict:
+    g = torch.Generator().manual_seed(seed)
+    return TensorDict(
+        {
+            "observation": torch.randn(n, obs_dim, generator=g),
+            "action": torch.rand(n, act_dim, generator=g) * 6 - 3,
+            ("next", "observation"): torch.randn(n, obs_dim, generator=g),
+            ("next", "reward"): torch.randn(n, 1, generator=g),
+            ("next", "done"): torch.zeros(n, 1, dtype=torch.bool),
+            ("next", "terminated"): torch.zeros(n, 1, dtype=torch.bool),
+        },
+        [n],
+    )
+
+
+def _terms(baseline, batch, group) -> torch.Tensor:
+    out = baseline.loss(batch.clone())
+    return sum(out[t] for t in baseline.groups[group].terms)
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_each_loss_moves_only_its_own_parameters(name):
+    torch.manual_seed(0)
+    b = make_baseline(name, 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL[name])
+    batch = _batch()
+    for group, spec in b.groups.items():
+        for g in b.groups.values():
+            for p in g.params:
+                p.grad = None
+        _terms(b, batch, group).backward()
+        own = [p.grad for p in spec.params]
+        assert all(g is not None for g in own) and any(g.abs().sum() > 0 for g in own), group
+        for other, ospec in b.groups.items():
+            if other != group:
+                assert all(p.grad is None or not p.grad.any() for p in ospec.params), (
+                    f"{name}: the {group} terms moved the {other} parameters"
+                )
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_each_group_loss_falls_on_a_fixed_batch(name):
+    torch.manual_seed(0)
+    b = make_baseline(name, 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL[name])
+    batch = _batch()
+    for group, spec in b.groups.items():
+        opt = torch.optim.Adam(spec.params, lr=1e-3)
+        before = _terms(b, batch, group).item()
+        for _ in range(60):
+            opt.zero_grad()
+            _terms(b, batch, group).backward()
+            opt.step()
+        after = _terms(b, batch, group).item()
+        assert after < before, f"{name}/{group}: {before:.4f} -> {after:.4f}"
+
+
+def test_config_files_state_the_library_defaults():
+    from omegaconf import OmegaConf
+
+    for name in BASELINES:
+        cfg = OmegaConf.load(f"recipes/config/algo/{name}.yaml")
+        assert cfg.name == name and cfg.kind == "offline"
+        assert OmegaConf.to_container(cfg.hparams) == DEFAULTS[name], name
+
+
+def test_unknown_baseline_and_hyper_parameter_raise():
+    with pytest.raises(ValueError, match="unknown baseline"):
+        make_baseline("awac", 4, 1)
+    with pytest.raises(ValueError, match="expectile"):
+        make_baseline("td3bc", 4, 1, hparams={"expectile": 0.9})
+
+
+@pytest.fixture(scope="module")
+def pendulum_medium():
+    """A 'medium' InvertedPendulum-v5 dataset: a balancing linear controller with heavy noise
+    (it falls after ~85 steps on average; the noiseless controller balances for 1000)."""
+    from torchrl_maple.data import collect_dataset
+
+    rng = np.random.default_rng(0)
+
+    def policy(obs):
+        return GAINS @ obs + NOISE * rng.standard_normal(1)
+
+    return collect_dataset(ENV, 5000, seed=0, policy=policy, progress=False)
+
+
+def _train(name, dataset, updates):
+    torch.manual_seed(0)
+    stats = dataset.stats
+    b = make_baseline(
+        name,
+        4,
+        1,
+        action_bounds=(-3.0, 3.0),
+        obs_mean=stats.obs_mean,
+        obs_std=stats.obs_std,
+        hparams=SMALL[name],
+    )
+    cfg = OfflineConfig(updates=updates, batch_size=128, eval_every=updates, eval_episodes=5)
+    return OfflineTrainer(dataset, b, cfg, ENV, progress=False).train()
+
+
+def _random_return() -> float:
+    from torchrl_maple.data import collect_dataset
+
+    return collect_dataset(ENV, 500, seed=1, progress=False).stats.return_mean
+
+
+def test_bc_reaches_80_percent_of_the_behaviour_return(pendulum_medium):
+    behaviour = pendulum_medium.stats.return_mean
+    assert 40 < behaviour < 200  # a medium dataset: the data policy often falls
+    summary = _train("bc", pendulum_medium, 300)
+    assert summary["last_return"] >= 0.8 * behaviour
+
+
+@pytest.mark.parametrize(("name", "updates"), [("iql", 500), ("td3bc", 500), ("cql", 300)])
+def test_offline_rl_beats_the_random_policy(pendulum_medium, name, updates):
+    random_return = _random_return()
+    summary = _train(name, pendulum_medium, updates)
+    assert summary["last_return"] > max(3 * random_return, random_return + 20)
+
+
+def test_resume_continues_where_the_killed_run_stopped(pendulum_medium, tmp_path):
+    def trainer(updates, resume, ckpt):
+        torch.manual_seed(0)
+        b = make_baseline("bc", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["bc"])
+        cfg = OfflineConfig(
+            updates=updates, batch_size=32, eval_every=20, eval_episodes=1, eval_max_steps=20
+        )
+        return OfflineTrainer(
+            pendulum_medium, b, cfg, ENV, progress=False, resume=resume, checkpoint_path=ckpt
+        )
+
+    reference = trainer(60, False, tmp_path / "ref.pt")
+    ref_summary = reference.train()
+    trainer(40, False, tmp_path / "run.pt").train()  # "killed" after its checkpoint at 40
+    resumed = trainer(60, True, tmp_path / "run.pt")
+    assert resumed.updates == 40 and resumed.resumed_from is not None
+    summary = resumed.train()
+    assert summary["updates"] == 60
+    assert [p["updates"] for p in summary["curve"]] == [20, 40, 60]
+    ref_w = reference.baseline.loss.actor_network_params.flatten_keys().values()
+    new_w = resumed.baseline.loss.actor_network_params.flatten_keys().values()
+    assert all(torch.equal(a, b) for a, b in zip(ref_w, new_w))
+    assert summary["curve"] == ref_summary["curve"]
+
+
+def test_a_checkpoint_of_another_algo_is_refused(pendulum_medium, tmp_path):
+    cfg = OfflineConfig(updates=10, batch_size=16, eval_every=10, eval_episodes=1, eval_max_steps=5)
+    bc = make_baseline("bc", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["bc"])
+    OfflineTrainer(
+        pendulum_medium, bc, cfg, ENV, progress=False, checkpoint_path=tmp_path / "c.pt"
+    ).train()
+    td3 = make_baseline("td3bc", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["td3bc"])
+    with pytest.raises(ValueError, match="not a td3bc offline checkpoint"):
+        OfflineTrainer(
+            pendulum_medium, td3, cfg, ENV, resume=True, checkpoint_path=tmp_path / "c.pt"
+        )

@@ -1,0 +1,157 @@
+"""The budget group, the launcher configs and a smoke sweep of recipes/benchmark.py."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from torchrl_maple.baselines import maple_schedule, resolve_budget
+from torchrl_maple.baselines.sweep import check_sweep, parse_task
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = str(ROOT / "recipes" / "config")
+LAUNCHERS = {
+    "basic": "hydra._internal.core_plugins.basic_launcher.BasicLauncher",
+    "joblib": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher",
+    "submitit_slurm": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
+    "ray": "hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher",
+}
+
+
+@pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
+def test_every_launcher_config_composes(launcher):
+    with initialize_config_dir(config_dir=CONFIG, version_base=None):
+        cfg = compose("benchmark", [f"hydra/launcher={launcher}"], return_hydra_config=True)
+    assert cfg.hydra.launcher._target_ == LAUNCHERS[launcher]
+    assert cfg.budget.name == "cpu"
+
+
+@pytest.mark.parametrize("budget", ["smoke", "cpu", "paper"])
+def test_every_budget_resolves_for_every_algo(budget):
+    with initialize_config_dir(config_dir=CONFIG, version_base=None):
+        cfg = compose("benchmark", [f"budget={budget}"])
+    b = OmegaConf.to_container(cfg.budget, resolve=True)
+    for algo in ("maple", "mopo", "mopo_loose", "iql", "cql", "td3bc", "bc"):
+        r = resolve_budget(b, algo)
+        assert r["updates"] >= 1 and r["eval_every"] >= 1 and r["name"] == budget
+        if algo.startswith(("maple", "mopo")):
+            s = maple_schedule(r["updates"], r["steps_per_epoch"], r["eval_every"])
+            assert s["epochs"] * s["steps_per_epoch"] == r["updates"]
+    if budget == "paper":
+        assert resolve_budget(b, "iql")["updates"] == 1_000_000
+        assert maple_schedule(1_000_000, 1000, 1000)["epochs"] == 1000
+
+
+def test_budget_updates_and_episodes_override_every_algo():
+    with initialize_config_dir(config_dir=CONFIG, version_base=None):
+        cfg = compose("benchmark", ["budget=cpu", "budget.updates=30000", "budget.eval_episodes=3"])
+    b = OmegaConf.to_container(cfg.budget, resolve=True)
+    for algo in ("maple", "iql", "bc"):
+        r = resolve_budget(b, algo)
+        assert r["updates"] == 30000 and r["eval_episodes"] == 3
+    assert maple_schedule(30000, 1000, 5000) == {
+        "epochs": 30,
+        "steps_per_epoch": 1000,
+        "eval_every": 5,
+    }
+    with pytest.raises(ValueError, match="not a multiple"):
+        maple_schedule(1500, 1000, 500)
+
+
+def test_maple_recipe_takes_the_budget(tmp_path):
+    """``recipes/maple.py budget=smoke budget.updates=30``: 3 epochs of 10 steps."""
+    from torchrl_maple.data import collect_dataset
+
+    path = tmp_path / "hc.hdf5"
+    collect_dataset("HalfCheetah-v5", 300, seed=0, path=path, progress=False)
+    cmd = [
+        sys.executable,
+        str(ROOT / "recipes" / "maple.py"),
+        f"dataset.path={path}",
+        "budget=smoke",
+        "budget.updates=30",
+        "progress=false",
+        f"hydra.run.dir={tmp_path}/r",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["epochs"] == 3 and s["config"]["steps_per_epoch"] == 10 and s["updates"] == 30
+    assert [p["updates"] for p in s["curve"]] == [10, 20, 30]
+    assert s["budget"] == "smoke" and s["algo"] == "maple" and s["task"] == "halfcheetah-random"
+
+
+def test_bad_sweeps_fail_before_any_work():
+    with pytest.raises(ValueError, match="unknown task 'hopper-mediocre'"):
+        check_sweep(["hopper-mediocre"], ["bc"], [0])
+    with pytest.raises(ValueError, match="unknown algos"):
+        check_sweep(["hopper-medium"], ["sac"], [0])
+    assert parse_task("walker2d-medium-replay") == ("walker2d", "medium-replay", "Walker2d-v5")
+
+
+def _sweep(root, *extra):
+    cmd = [
+        sys.executable,
+        str(ROOT / "recipes" / "benchmark.py"),
+        "tasks=[hopper-medium,halfcheetah-medium]",
+        "algos=[bc,td3bc]",
+        "seeds=[0,1]",
+        "budget=smoke",
+        "dataset_size=300",
+        "budget.updates=40",
+        f"root={root}",
+        "hydra/launcher=joblib",
+        *extra,
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
+
+
+def test_smoke_sweep_writes_summaries_and_report_and_skips_finished_runs(tmp_path):
+    proc = _sweep(tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summaries = sorted(tmp_path.glob("*/*/seed_*/summary.json"))
+    assert len(summaries) == 8
+    for path in summaries:
+        s = json.loads(path.read_text())
+        task, algo, seed = path.parts[-4], path.parts[-3], int(path.parts[-2][5:])
+        assert (s["task"], s["algo"], s["seed"], s["budget"]) == (task, algo, seed, "smoke")
+        assert s["updates"] == 40 and s["env_id"] in ("Hopper-v5", "HalfCheetah-v5")
+    md = (tmp_path / "report" / "results.md").read_text()
+    assert "| halfcheetah-medium |" in md and "| hopper-medium |" in md and "td3bc" in md
+    before = {p: p.stat().st_mtime_ns for p in summaries}
+    again = _sweep(tmp_path)  # everything finished: nothing is launched again
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "Launching jobs" not in again.stdout + again.stderr
+    assert all(p.stat().st_mtime_ns == before[p] for p in summaries)
+
+
+def test_a_job_is_skipped_when_finished_and_resumed_when_it_has_a_checkpoint(tmp_path):
+    """``execute`` on a stand-in recipe that records its arguments and writes the done file."""
+    from torchrl_maple.baselines.sweep import Job, execute
+
+    script = tmp_path / "recipe.py"
+    script.write_text(
+        "import sys, pathlib\npathlib.Path(sys.argv[1]).write_text(' '.join(sys.argv[2:]))\n"
+    )
+    done, ckpt = tmp_path / "run" / "summary.json", tmp_path / "run" / "ckpt.pt"
+    job = Job(
+        "t/a/seed_0",
+        [str(script), str(done), "seed=0"],
+        str(tmp_path / "run"),
+        str(done),
+        str(ckpt),
+    )
+    assert execute(job)["status"] == "done" and done.read_text() == "seed=0"
+    assert execute(job)["status"] == "skipped"
+    done.unlink()
+    ckpt.write_text("x")
+    assert execute(job)["status"] == "done" and done.read_text() == "seed=0 resume=true"
+    failing = Job("t/b/seed_0", [str(script)], str(tmp_path / "b"), str(tmp_path / "b" / "s"))
+    out = execute(failing)
+    assert out["status"] == "failed" and "IndexError" in Path(out["log"]).read_text()

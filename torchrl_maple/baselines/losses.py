@@ -1,0 +1,228 @@
+"""The four model-free baselines as compositions of TorchRL's losses.
+
+* IQL (Kostrikov et al. 2022): :class:`torchrl.objectives.IQLLoss` -- expectile ``V`` (tau 0.7),
+  advantage-weighted actor (beta 3), twin ``Q`` with a lagging target; cosine actor-lr schedule.
+* CQL (Kumar et al. 2020): :class:`torchrl.objectives.CQLLoss` -- SAC with the conservative
+  ``logsumexp Q - Q(data)`` term (weight 10, 10 sampled actions, no Lagrange), auto-tuned alpha.
+* TD3+BC (Fujimoto & Gu 2021): :class:`torchrl.objectives.TD3BCLoss` -- TD3 with ``alpha = 2.5``
+  and a BC term in the actor loss; actor and targets updated every second step.
+* BC: :class:`torchrl.objectives.BCLoss` -- MSE of a deterministic tanh policy to the data.
+
+A :class:`Baseline` groups a loss with its optimizer groups (each group is stepped on its own
+terms; TorchRL's losses detach across groups, so a term moves only its group's parameters), its
+target updater and the policy that is deployed. Hyper-parameters: ``docs/baselines.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+from torchrl.objectives import BCLoss, CQLLoss, IQLLoss, SoftUpdate, TD3BCLoss
+
+from torchrl_maple.baselines.networks import (
+    action_spec,
+    make_deterministic_actor,
+    make_qvalue,
+    make_stochastic_actor,
+    make_value,
+)
+
+BASELINES = ("iql", "cql", "td3bc", "bc")
+
+DEFAULTS: dict[str, dict] = {
+    # CORL configs/offline/iql/*/medium_v2.yaml and algorithms/offline/iql.py
+    "iql": dict(
+        gamma=0.99,
+        tau=0.005,
+        expectile=0.7,
+        temperature=3.0,
+        actor_lr=3e-4,
+        qvalue_lr=3e-4,
+        value_lr=3e-4,
+        hidden=[256, 256],
+        actor_cosine_schedule=True,
+    ),
+    # CORL configs/offline/cql/*/medium_v2.yaml and algorithms/offline/cql.py
+    "cql": dict(
+        gamma=0.99,
+        tau=0.005,
+        actor_lr=3e-5,
+        qvalue_lr=3e-4,
+        alpha_lr=3e-5,
+        min_q_weight=10.0,
+        num_random=10,
+        temperature=1.0,
+        with_lagrange=False,
+        max_q_backup=False,
+        deterministic_backup=True,
+        actor_hidden=[256, 256, 256],
+        hidden=[256, 256, 256],
+    ),
+    # CORL algorithms/offline/td3_bc.py (= Fujimoto & Gu's TD3_BC)
+    "td3bc": dict(
+        gamma=0.99,
+        tau=0.005,
+        alpha=2.5,
+        policy_noise=0.2,
+        noise_clip=0.5,
+        policy_freq=2,
+        actor_lr=3e-4,
+        qvalue_lr=3e-4,
+        hidden=[256, 256],
+    ),
+    # CORL algorithms/offline/any_percent_bc.py with frac = 1 (all the data)
+    "bc": dict(actor_lr=3e-4, hidden=[256, 256]),
+}
+
+
+@dataclass
+class OptimGroup:
+    """Parameters stepped by one Adam on the sum of ``terms``, every ``every`` updates."""
+
+    params: list[torch.nn.Parameter]
+    lr: float
+    terms: tuple[str, ...]
+    every: int = 1
+
+
+@dataclass
+class Baseline:
+    """A TorchRL loss, its optimizer groups, target updater and the policy to deploy."""
+
+    name: str
+    loss: torch.nn.Module
+    policy: torch.nn.Module
+    groups: dict[str, OptimGroup]
+    target_updater: SoftUpdate | None = None
+    target_every: int = 1
+    cosine_groups: tuple[str, ...] = ()
+    hparams: dict = field(default_factory=dict)
+
+
+def _params(td_params) -> list[torch.nn.Parameter]:
+    """The trainable leaves of a loss's parameter TensorDict (not the normaliser's buffers)."""
+    return [p for p in td_params.flatten_keys().values() if p.requires_grad]
+
+
+def _hparams(name: str, overrides: dict | None) -> dict:
+    if name not in BASELINES:
+        raise ValueError(f"unknown baseline {name!r}; choose one of {BASELINES}")
+    hp = dict(DEFAULTS[name])
+    unknown = set(overrides or {}) - set(hp)
+    if unknown:
+        raise ValueError(f"unknown {name} hyper-parameters {sorted(unknown)}; known: {sorted(hp)}")
+    hp.update(overrides or {})
+    return hp
+
+
+def make_baseline(
+    name: str,
+    obs_dim: int,
+    action_dim: int,
+    *,
+    action_bounds: tuple[float, float] = (-1.0, 1.0),
+    obs_mean: torch.Tensor | None = None,
+    obs_std: torch.Tensor | None = None,
+    hparams: dict | None = None,
+) -> Baseline:
+    """Build baseline ``name`` (``iql``, ``cql``, ``td3bc``, ``bc``) with CORL's defaults.
+
+    Examples:
+        >>> b = make_baseline("td3bc", 3, 1, action_bounds=(-2.0, 2.0))
+        >>> sorted(b.groups), b.groups["actor"].every
+        (['actor', 'qvalue'], 2)
+    """
+    hp = _hparams(name, hparams)
+    low, high = float(action_bounds[0]), float(action_bounds[1])
+    norm = dict(obs_mean=obs_mean, obs_std=obs_std)
+    builder = {"iql": _iql, "cql": _cql, "td3bc": _td3bc, "bc": _bc}[name]
+    baseline = builder(obs_dim, action_dim, low, high, norm, hp)
+    baseline.hparams = hp
+    return baseline
+
+
+def _iql(obs_dim, action_dim, low, high, norm, hp) -> Baseline:
+    actor = make_stochastic_actor(
+        obs_dim, action_dim, hidden=hp["hidden"], action_low=low, action_high=high, **norm
+    )
+    q = make_qvalue(obs_dim, action_dim, hidden=hp["hidden"], **norm)
+    v = make_value(obs_dim, hidden=hp["hidden"], **norm)
+    loss = IQLLoss(
+        actor, q, v, loss_function="l2", temperature=hp["temperature"], expectile=hp["expectile"]
+    )
+    loss.make_value_estimator(gamma=hp["gamma"])
+    groups = {
+        "actor": OptimGroup(_params(loss.actor_network_params), hp["actor_lr"], ("loss_actor",)),
+        "qvalue": OptimGroup(
+            _params(loss.qvalue_network_params), hp["qvalue_lr"], ("loss_qvalue",)
+        ),
+        "value": OptimGroup(_params(loss.value_network_params), hp["value_lr"], ("loss_value",)),
+    }
+    cosine = ("actor",) if hp["actor_cosine_schedule"] else ()
+    return Baseline("iql", loss, actor, groups, SoftUpdate(loss, tau=hp["tau"]), 1, cosine)
+
+
+def _cql(obs_dim, action_dim, low, high, norm, hp) -> Baseline:
+    actor = make_stochastic_actor(
+        obs_dim, action_dim, hidden=hp["actor_hidden"], action_low=low, action_high=high, **norm
+    )
+    q = make_qvalue(obs_dim, action_dim, hidden=hp["hidden"], **norm)
+    loss = CQLLoss(
+        actor,
+        q,
+        loss_function="l2",
+        action_spec=action_spec(action_dim, low, high),
+        min_q_weight=hp["min_q_weight"],
+        num_random=hp["num_random"],
+        temperature=hp["temperature"],
+        with_lagrange=hp["with_lagrange"],
+        max_q_backup=hp["max_q_backup"],
+        deterministic_backup=hp["deterministic_backup"],
+    )
+    loss.make_value_estimator(gamma=hp["gamma"])
+    groups = {
+        "actor": OptimGroup(_params(loss.actor_network_params), hp["actor_lr"], ("loss_actor",)),
+        "qvalue": OptimGroup(
+            _params(loss.qvalue_network_params), hp["qvalue_lr"], ("loss_qvalue", "loss_cql")
+        ),
+        "alpha": OptimGroup([loss.log_alpha], hp["alpha_lr"], ("loss_alpha",)),
+    }
+    return Baseline("cql", loss, actor, groups, SoftUpdate(loss, tau=hp["tau"]))
+
+
+def _td3bc(obs_dim, action_dim, low, high, norm, hp) -> Baseline:
+    actor = make_deterministic_actor(
+        obs_dim, action_dim, hidden=hp["hidden"], action_low=low, action_high=high, **norm
+    )
+    q = make_qvalue(obs_dim, action_dim, hidden=hp["hidden"], **norm)
+    max_action = max(abs(low), abs(high))
+    loss = TD3BCLoss(
+        actor,
+        q,
+        bounds=(low, high),
+        policy_noise=hp["policy_noise"] * max_action,
+        noise_clip=hp["noise_clip"] * max_action,
+        alpha=hp["alpha"],
+        loss_function="l2",
+    )
+    loss.make_value_estimator(gamma=hp["gamma"])
+    every = int(hp["policy_freq"])
+    groups = {
+        "actor": OptimGroup(
+            _params(loss.actor_network_params), hp["actor_lr"], ("loss_actor",), every
+        ),
+        "qvalue": OptimGroup(
+            _params(loss.qvalue_network_params), hp["qvalue_lr"], ("loss_qvalue",)
+        ),
+    }
+    return Baseline("td3bc", loss, actor, groups, SoftUpdate(loss, tau=hp["tau"]), every)
+
+
+def _bc(obs_dim, action_dim, low, high, norm, hp) -> Baseline:
+    actor = make_deterministic_actor(
+        obs_dim, action_dim, hidden=hp["hidden"], action_low=low, action_high=high, **norm
+    )
+    loss = BCLoss(actor, loss_function="mse")
+    groups = {"actor": OptimGroup(_params(loss.actor_network_params), hp["actor_lr"], ("loss_bc",))}
+    return Baseline("bc", loss, actor, groups)

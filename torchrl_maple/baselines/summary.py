@@ -1,0 +1,86 @@
+"""The benchmark fields of every algorithm's ``summary.json`` (strict JSON: no NaN/Infinity)."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+
+import torch
+
+from torchrl_maple.data import OfflineDataset, env_family
+
+QUALITIES = ("medium-expert", "medium-replay", "random", "medium", "expert")
+"""Longest first, so that ``medium-expert`` is not read as ``medium``."""
+
+
+def dataset_quality(dataset: OfflineDataset) -> str | None:
+    """``random`` / ``medium`` / ... from the metadata or the file name, if either says."""
+    meta = dataset.metadata
+    texts = (
+        meta.get("quality"),
+        meta.get("behavior_policy"),
+        meta.get("name"),
+        os.path.basename(str(dataset.path or "")),
+    )
+    for text in texts:
+        for quality in QUALITIES:
+            if text and quality in str(text).lower().replace("_", "-"):
+                return quality
+    return None
+
+
+def dataset_task(dataset: OfflineDataset, env_id: str) -> str:
+    """``hopper-medium``: the env family and the dataset's quality (the family alone if unknown)."""
+    try:
+        family = env_family(env_id)
+    except KeyError:
+        family = str(env_id).split("-")[0].lower()
+    quality = dataset_quality(dataset)
+    return family if quality is None else f"{family}-{quality}"
+
+
+def strict_json(obj):
+    """``obj`` with non-finite floats as ``None`` and tensors as lists (``json.dumps`` safe)."""
+    if isinstance(obj, Mapping):
+        return {str(k): strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    if torch.is_tensor(obj):
+        return strict_json(obj.tolist())
+    if hasattr(obj, "item") and callable(obj.item) and getattr(obj, "ndim", 1) == 0:
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def benchmark_summary(
+    summary: dict,
+    *,
+    algo: str,
+    seed: int,
+    budget: str | None,
+    env_id: str,
+    dataset: OfflineDataset,
+    task: str | None = None,
+    steps_per_epoch: int | None = None,
+) -> dict:
+    """Add ``task, algo, seed, budget, env_id, dataset, updates`` to ``summary``; strict JSON.
+
+    ``task`` defaults to :func:`dataset_task` (env family + the dataset's quality).
+    MAPLE/MOPO curves count epochs: with ``steps_per_epoch`` each curve point gets ``updates``.
+    """
+    if steps_per_epoch is not None:
+        for point in summary.get("curve", []):
+            point.setdefault("updates", int(point["epoch"]) * steps_per_epoch)
+        summary.setdefault("updates", int(summary.get("epochs", 0)) * steps_per_epoch)
+    summary.update(
+        task=task or dataset_task(dataset, env_id),
+        algo=algo,
+        seed=int(seed),
+        budget=budget,
+        env_id=env_id,
+        dataset=None if dataset.path is None else str(dataset.path),
+    )
+    return strict_json(summary)

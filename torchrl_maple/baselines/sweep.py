@@ -1,0 +1,169 @@
+"""The benchmark sweep's plan: datasets, shared world models and runs, as command lines.
+
+``recipes/benchmark.py`` turns ``tasks x algos x seeds`` into three stages and runs the last
+two through a hydra launcher (one job per command line, one torch thread each):
+
+1. datasets: ``<dataset_dir>/<family>-<quality>-v5.hdf5`` collected from the shipped behaviour
+   snapshots when missing (``recipes/collect.py``'s machinery);
+2. world models: one per (task, seed, ensemble setting) -- MAPLE and MOPO-loose share the
+   ``maple`` ensemble (m = 20), MOPO has its own (m = 7) -- in
+   ``<root>/<task>/world_models/<setting>/seed_<S>/world_model.pt``;
+3. runs: ``<root>/<task>/<algo>/seed_<S>/summary.json``.
+
+A job whose ``summary.json`` (or ``world_model.pt``) exists is finished and skipped; a job with
+a checkpoint is resumed (``resume=true``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from torchrl_maple.baselines.losses import BASELINES
+from torchrl_maple.data import resolve_gym_id
+
+MODEL_BASED = {"maple": "maple", "mopo_loose": "maple", "mopo": "mopo"}
+"""Model-based algo -> its ensemble setting (the ``world_model`` config it trains)."""
+ALGOS = (*MODEL_BASED, *BASELINES)
+FAMILIES = ("halfcheetah", "hopper", "walker2d")
+QUALITIES = ("random", "medium", "expert", "medium-replay", "medium-expert")
+
+
+@dataclass
+class Job:
+    """One command line of a stage: ``python <argv>``, finished when ``done_file`` exists."""
+
+    name: str
+    argv: list[str]
+    directory: str
+    done_file: str
+    resume_file: str | None = None
+    meta: dict = field(default_factory=dict)
+
+    def finished(self) -> bool:
+        return os.path.isfile(self.done_file)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def parse_task(task: str) -> tuple[str, str, str]:
+    """``"hopper-medium-replay"`` -> ``("hopper", "medium-replay", "Hopper-v5")``."""
+    family, _, quality = str(task).partition("-")
+    if family not in FAMILIES or quality not in QUALITIES:
+        raise ValueError(
+            f"unknown task {task!r}: write <family>-<quality> with family in {FAMILIES} and "
+            f"quality in {QUALITIES}, e.g. hopper-medium"
+        )
+    return family, quality, resolve_gym_id(family)
+
+
+def check_sweep(tasks, algos, seeds) -> None:
+    """One clear error for a bad sweep, before anything runs."""
+    for task in tasks:
+        parse_task(task)
+    bad = [a for a in algos if a not in ALGOS]
+    if bad:
+        raise ValueError(f"unknown algos {bad}: choose from {list(ALGOS)}")
+    if not tasks or not algos or not seeds:
+        raise ValueError("tasks, algos and seeds must each name at least one entry")
+    if any(int(s) != s or s < 0 for s in seeds):
+        raise ValueError(f"seeds must be non-negative ints, got {list(seeds)}")
+
+
+def dataset_path(dataset_dir: str | os.PathLike, task: str) -> Path:
+    family, quality, _ = parse_task(task)
+    return Path(dataset_dir) / f"{family}-{quality}-v5.hdf5"
+
+
+def world_model_jobs(root, tasks, algos, seeds, dataset_dir, recipes, common) -> list[Job]:
+    """One training job per (task, seed, ensemble setting) that the model-based algos need."""
+    settings = sorted({MODEL_BASED[a] for a in algos if a in MODEL_BASED})
+    jobs = []
+    for task in tasks:
+        for seed in seeds:
+            for setting in settings:
+                d = Path(root) / task / "world_models" / setting / f"seed_{seed}"
+                argv = [
+                    str(Path(recipes) / "train_world_model.py"),
+                    f"dataset.path={dataset_path(dataset_dir, task)}",
+                    f"world_model={setting}",
+                    f"seed={seed}",
+                    f"hydra.run.dir={d}",
+                    *common(setting),
+                ]
+                jobs.append(
+                    Job(
+                        f"{task}/world_model/{setting}/seed_{seed}",
+                        argv,
+                        str(d),
+                        str(d / "world_model.pt"),
+                        meta={"task": task, "seed": seed},
+                    )
+                )
+    return jobs
+
+
+def run_jobs(root, tasks, algos, seeds, dataset_dir, recipes, common) -> list[Job]:
+    """One job per (task, algo, seed): ``recipes/maple.py`` (with the shared world model) or
+    ``recipes/offline.py``; ``resume=true`` where a checkpoint exists."""
+    jobs = []
+    for task in tasks:
+        for algo in algos:
+            for seed in seeds:
+                d = Path(root) / task / algo / f"seed_{seed}"
+                data = f"dataset.path={dataset_path(dataset_dir, task)}"
+                if algo in MODEL_BASED:
+                    wm = Path(root) / task / "world_models" / MODEL_BASED[algo] / f"seed_{seed}"
+                    script, extra = "maple.py", [f"world_model.path={wm / 'world_model.pt'}"]
+                    ckpt = d / "checkpoints" / "checkpoint.pt"
+                else:
+                    script, extra, ckpt = "offline.py", [], d / "checkpoints" / "checkpoint.pt"
+                argv = [
+                    str(Path(recipes) / script),
+                    f"algo={algo}",
+                    data,
+                    f"seed={seed}",
+                    *extra,
+                    f"hydra.run.dir={d}",
+                    *common(algo),
+                ]
+                jobs.append(
+                    Job(
+                        f"{task}/{algo}/seed_{seed}",
+                        argv,
+                        str(d),
+                        str(d / "summary.json"),
+                        str(ckpt),
+                        meta={"task": task, "algo": algo, "seed": seed},
+                    )
+                )
+    return jobs
+
+
+def execute(job: Job) -> dict:
+    """Run ``job`` in a subprocess with one torch thread (log: ``<directory>/job.log``).
+
+    Returns ``{"name", "status": "skipped" | "done" | "failed", "returncode", "log"}``; never
+    raises for a failed run, so that one bad run does not stop the launcher's other jobs.
+    """
+    if job.finished():
+        return {"name": job.name, "status": "skipped", "returncode": 0, "log": None}
+    os.makedirs(job.directory, exist_ok=True)
+    argv = list(job.argv)
+    if job.resume_file and os.path.isfile(job.resume_file):
+        argv.append("resume=true")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    log = os.path.join(job.directory, "job.log")
+    with open(log, "a") as f:
+        proc = subprocess.run([sys.executable, *argv], stdout=f, stderr=subprocess.STDOUT, env=env)
+    ok = proc.returncode == 0 and job.finished()
+    return {
+        "name": job.name,
+        "status": "done" if ok else "failed",
+        "returncode": proc.returncode,
+        "log": log,
+    }

@@ -1,0 +1,395 @@
+"""Multi-seed benchmark report: tables, aggregate metrics with rliable, learning curves.
+
+    python -m torchrl_maple.report DIR --out OUT
+
+reads every ``summary.json`` under ``DIR`` that names its ``task`` and ``algo`` and writes
+
+* ``results.csv``: ``task,algo,n_seeds,last_mean,last_std,best_mean,best_std,budget`` over the
+  seeds (D4RL normalized scores; std with numpy's default ``ddof=0``);
+* ``results.md``: the same as a table (task rows, algorithm columns, ``mean +- std``), with the
+  MAPLE paper's Table 1 cells (MAPLE, MOPO, MOPO-loose, BC, CQL) beside ours, labelled as the
+  paper's numbers on D4RL data;
+* ``aggregate.csv``: ``algo,iqm,iqm_low,iqm_high,mean,mean_low,mean_high`` of the last
+  normalized score over all (task, seed) runs, 95% stratified-bootstrap intervals (rliable,
+  Agarwal et al. 2021);
+* ``curves_<task>.png`` (mean and a +- std band over seeds, x = gradient updates) and
+  ``aggregate.png`` (rliable's interval plot).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import warnings
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+COLUMNS = ("task", "algo", "n_seeds", "last_mean", "last_std", "best_mean", "best_std", "budget")
+AGG_COLUMNS = ("algo", "iqm", "iqm_low", "iqm_high", "mean", "mean_low", "mean_high")
+ALGO_ORDER = ("maple", "mopo", "mopo_loose", "iql", "cql", "td3bc", "bc")
+
+# MAPLE paper (Chen et al. 2021), Table 1: D4RL normalized scores at the last iteration
+# (the paper ran D4RL's MuJoCo datasets; "mixed" is medium-replay). (mean, std or None).
+PAPER_TABLE1 = {
+    "walker2d-random": {
+        "maple": (21.7, 0.3),
+        "mopo": (13.6, 2.6),
+        "mopo_loose": (8.0, 5.4),
+        "bc": (9.8, None),
+        "cql": (7.0, None),
+    },
+    "walker2d-medium": {
+        "maple": (56.3, 10.6),
+        "mopo": (11.8, 19.3),
+        "mopo_loose": (32.6, 18.0),
+        "bc": (6.6, None),
+        "cql": (79.2, None),
+    },
+    "walker2d-medium-replay": {
+        "maple": (76.7, 3.8),
+        "mopo": (39.0, 9.6),
+        "mopo_loose": (35.7, 2.2),
+        "bc": (11.3, None),
+        "cql": (26.7, None),
+    },
+    "walker2d-medium-expert": {
+        "maple": (73.8, 8.0),
+        "mopo": (44.6, 12.9),
+        "mopo_loose": (66.7, 14.8),
+        "bc": (6.4, None),
+        "cql": (111.0, None),
+    },
+    "halfcheetah-random": {
+        "maple": (38.4, 1.3),
+        "mopo": (35.4, 1.5),
+        "mopo_loose": (35.4, 2.1),
+        "bc": (2.1, None),
+        "cql": (35.4, None),
+    },
+    "halfcheetah-medium": {
+        "maple": (50.4, 1.9),
+        "mopo": (42.3, 1.6),
+        "mopo_loose": (44.0, 1.6),
+        "bc": (36.1, None),
+        "cql": (44.4, None),
+    },
+    "halfcheetah-medium-replay": {
+        "maple": (59.0, 0.6),
+        "mopo": (53.1, 2.0),
+        "mopo_loose": (36.9, 15.0),
+        "bc": (38.4, None),
+        "cql": (46.2, None),
+    },
+    "halfcheetah-medium-expert": {
+        "maple": (63.5, 6.5),
+        "mopo": (63.3, 38.0),
+        "mopo_loose": (15.0, 6.0),
+        "bc": (35.8, None),
+        "cql": (62.4, None),
+    },
+    "hopper-random": {
+        "maple": (10.6, 0.1),
+        "mopo": (11.7, 0.4),
+        "mopo_loose": (10.6, 0.6),
+        "bc": (1.6, None),
+        "cql": (10.8, None),
+    },
+    "hopper-medium": {
+        "maple": (21.1, 1.2),
+        "mopo": (28.0, 12.4),
+        "mopo_loose": (16.9, 2.4),
+        "bc": (29.0, None),
+        "cql": (58.0, None),
+    },
+    "hopper-medium-replay": {
+        "maple": (87.5, 10.8),
+        "mopo": (67.5, 24.7),
+        "mopo_loose": (83.1, 6.5),
+        "bc": (11.8, None),
+        "cql": (48.6, None),
+    },
+    "hopper-medium-expert": {
+        "maple": (42.5, 4.1),
+        "mopo": (23.7, 6.0),
+        "mopo_loose": (25.1, 1.8),
+        "bc": (111.9, None),
+        "cql": (98.7, None),
+    },
+}
+PAPER_LABEL = "paper, D4RL"
+
+
+def load_summaries(root: str | Path) -> list[dict]:
+    """Every ``summary.json`` under ``root`` with ``task`` and ``algo`` (others are skipped)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"no results folder {root}: pass the sweep's root=DIR")
+    out = []
+    for path in sorted(root.rglob("summary.json")):
+        data = json.loads(path.read_text())
+        if isinstance(data, dict) and data.get("task") and data.get("algo"):
+            data["_path"] = str(path)
+            out.append(data)
+    return out
+
+
+def _ordered(algos) -> list[str]:
+    return sorted(set(algos), key=lambda a: (ALGO_ORDER.index(a) if a in ALGO_ORDER else 99, a))
+
+
+def _stats(values: list[float]) -> tuple[float, float]:
+    if not values:
+        return math.nan, math.nan
+    arr = np.asarray(values, dtype=float)
+    return float(arr.mean()), float(arr.std())  # ddof=0
+
+
+def _score(s: dict, key: str) -> float | None:
+    value = s.get(f"{key}_normalized_score")
+    return None if value is None else float(value)
+
+
+def results_rows(summaries: list[dict]) -> list[dict]:
+    """One row per (task, algo): seeds, mean and std of the last and best normalized scores."""
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for s in summaries:
+        groups[(s["task"], s["algo"])].append(s)
+    rows = []
+    for task in sorted({t for t, _ in groups}):
+        for algo in _ordered(a for t, a in groups if t == task):
+            runs = groups[(task, algo)]
+            last = [v for v in (_score(s, "last") for s in runs) if v is not None]
+            best = [v for v in (_score(s, "best") for s in runs) if v is not None]
+            budgets = sorted({str(s.get("budget")) for s in runs})
+            rows.append(
+                dict(
+                    zip(
+                        COLUMNS,
+                        (task, algo, len(runs), *_stats(last), *_stats(best), "+".join(budgets)),
+                    )
+                )
+            )
+    return rows
+
+
+def _fmt(mean: float | None, std: float | None) -> str:
+    if mean is None or not math.isfinite(mean):
+        return "-"
+    return f"{mean:.1f}" if std is None or not math.isfinite(std) else f"{mean:.1f} +- {std:.1f}"
+
+
+def results_markdown(rows: list[dict]) -> str:
+    """Task rows, one column per algorithm (``mean +- std`` of the last normalized score over
+    seeds) and, beside each algorithm the MAPLE paper reports, its Table 1 cell."""
+    tasks = sorted({r["task"] for r in rows})
+    algos = _ordered(r["algo"] for r in rows)
+    cell = {(r["task"], r["algo"]): r for r in rows}
+    header = ["task"]
+    for algo in algos:
+        header.append(algo)
+        if any(algo in PAPER_TABLE1.get(t, {}) for t in tasks):
+            header.append(f"{algo} ({PAPER_LABEL})")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for task in tasks:
+        line = [task]
+        for algo in algos:
+            r = cell.get((task, algo))
+            line.append("-" if r is None else _fmt(r["last_mean"], r["last_std"]))
+            if f"{algo} ({PAPER_LABEL})" in header:
+                paper = PAPER_TABLE1.get(task, {}).get(algo)
+                line.append("-" if paper is None else _fmt(*paper))
+        lines.append("| " + " | ".join(line) + " |")
+    seeds = sorted({r["n_seeds"] for r in rows})
+    budgets = sorted({r["budget"] for r in rows})
+    lines += [
+        "",
+        f"Ours: D4RL normalized score at the last evaluation, mean +- std (ddof=0) over "
+        f"{'/'.join(map(str, seeds))} seeds, budget {', '.join(budgets)}, on this project's "
+        "v5 datasets. Columns marked '(paper, D4RL)' are the MAPLE paper's Table 1 numbers "
+        "(last iteration; the paper ran D4RL's MuJoCo datasets, which it calls v0, at its own "
+        "budget), not results on these files.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def score_matrices(summaries: list[dict]) -> dict[str, np.ndarray]:
+    """``{algo: [n_seeds, n_tasks]}`` of last normalized scores (the tasks every run of the algo
+    covers, the seeds every such task has), as rliable expects."""
+    per: dict[str, dict[str, dict[int, float]]] = defaultdict(lambda: defaultdict(dict))
+    for s in summaries:
+        value = _score(s, "last")
+        if value is not None:
+            per[s["algo"]][s["task"]][int(s.get("seed", 0))] = value
+    out = {}
+    for algo in _ordered(per):
+        tasks = sorted(per[algo])
+        seeds = sorted(set.intersection(*(set(per[algo][t]) for t in tasks)))
+        if seeds:
+            out[algo] = np.array([[per[algo][t][s] for t in tasks] for s in seeds], dtype=float)
+    return out
+
+
+def aggregate_rows(summaries: list[dict], *, reps: int = 2000, seed: int = 0) -> list[dict]:
+    """IQM and mean over all (task, seed) runs, 95% stratified bootstrap CIs (rliable)."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    matrices = score_matrices(summaries)
+    if not matrices:
+        return []
+
+    def fn(x):
+        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        points, intervals = rly.get_interval_estimates(
+            matrices, fn, reps=reps, random_state=np.random.RandomState(seed)
+        )
+    rows = []
+    for algo in matrices:
+        (iqm, mean), ci = points[algo], intervals[algo]
+        rows.append(
+            dict(
+                zip(
+                    AGG_COLUMNS,
+                    (
+                        algo,
+                        float(iqm),
+                        float(ci[0, 0]),
+                        float(ci[1, 0]),
+                        float(mean),
+                        float(ci[0, 1]),
+                        float(ci[1, 1]),
+                    ),
+                )
+            )
+        )
+    return rows
+
+
+def _write_csv(path: Path, columns, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(columns))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow(
+                {
+                    k: ("" if isinstance(v, float) and not math.isfinite(v) else v)
+                    for k, v in row.items()
+                }
+            )
+
+
+def plot_curves(summaries: list[dict], out: Path) -> list[Path]:
+    """``curves_<task>.png``: per algorithm, mean and +- std band over seeds vs updates."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for task in sorted({s["task"] for s in summaries}):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        runs = [s for s in summaries if s["task"] == task]
+        for algo in _ordered(s["algo"] for s in runs):
+            curves = [_curve(s) for s in runs if s["algo"] == algo]
+            curves = [c for c in curves if c is not None]
+            if not curves:
+                continue
+            grid = np.unique(np.concatenate([c[0] for c in curves]))
+            ys = np.stack([np.interp(grid, x, y) for x, y in curves])
+            mean, std = ys.mean(0), ys.std(0)
+            ax.plot(grid, mean, label=f"{algo} ({len(curves)})")
+            ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
+        ax.set(xlabel="gradient updates", ylabel="D4RL normalized score", title=task)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out / f"curves_{task}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _curve(s: dict):
+    points = [p for p in s.get("curve") or [] if p.get("normalized_score") is not None]
+    if not points:
+        return None
+    x = np.array([p.get("updates", p.get("epoch", 0)) for p in points], dtype=float)
+    return x, np.array([p["normalized_score"] for p in points], dtype=float)
+
+
+def plot_aggregate(rows: list[dict], out: Path) -> Path | None:
+    """``aggregate.png``: rliable's interval plot of IQM and mean."""
+    if not rows:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from rliable import plot_utils
+
+    algos = [r["algo"] for r in rows]
+    points = {r["algo"]: np.array([r["iqm"], r["mean"]]) for r in rows}
+    cis = {
+        r["algo"]: np.array([[r["iqm_low"], r["mean_low"]], [r["iqm_high"], r["mean_high"]]])
+        for r in rows
+    }
+    fig, _ = plot_utils.plot_interval_estimates(
+        points,
+        cis,
+        metric_names=["IQM", "Mean"],
+        algorithms=algos,
+        xlabel="D4RL normalized score",
+    )
+    path = out / "aggregate.png"
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def write_report(root: str | Path, out: str | Path, *, reps: int = 2000) -> dict:
+    """Write every file of the report into ``out``; returns ``{name: path}``."""
+    summaries = load_summaries(root)
+    if not summaries:
+        raise ValueError(
+            f"no summary.json with 'task' and 'algo' under {root}: run the sweep "
+            "(recipes/benchmark.py root=DIR) or the recipes first"
+        )
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = results_rows(summaries)
+    _write_csv(out / "results.csv", COLUMNS, rows)
+    (out / "results.md").write_text(results_markdown(rows))
+    agg = aggregate_rows(summaries, reps=reps)
+    _write_csv(out / "aggregate.csv", AGG_COLUMNS, agg)
+    files = {
+        "results.csv": out / "results.csv",
+        "results.md": out / "results.md",
+        "aggregate.csv": out / "aggregate.csv",
+    }
+    for path in plot_curves(summaries, out):
+        files[path.name] = path
+    agg_plot = plot_aggregate(agg, out)
+    if agg_plot is not None:
+        files[agg_plot.name] = agg_plot
+    return files
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("root", help="folder searched for summary.json files")
+    parser.add_argument("--out", default=None, help="output folder (default: ROOT/report)")
+    parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
+    args = parser.parse_args(argv)
+    out = args.out if args.out is not None else str(Path(args.root) / "report")
+    return write_report(args.root, out, reps=args.reps)
+
+
+if __name__ == "__main__":
+    main()
