@@ -19,7 +19,6 @@ import sys
 import time
 from pathlib import Path
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
@@ -34,6 +33,7 @@ from torchrl_maple.baselines.sweep import (
     run_jobs,
     world_model_jobs,
 )
+from torchrl_maple.cli import recipe
 from torchrl_maple.io import atomic_write_json
 
 RECIPES = Path(__file__).resolve().parent
@@ -151,7 +151,7 @@ def plan_and_run(cfg: DictConfig) -> dict:
     return summary
 
 
-@hydra.main(version_base=None, config_path="config", config_name="benchmark")
+@recipe("benchmark")
 def main(cfg: DictConfig) -> dict:
     if cfg.stage == "job":
         return run_one(cfg)

@@ -26,6 +26,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_maple.baselines import BASELINES, benchmark_summary, maple_schedule, resolve_budget
 from torchrl_maple.cli import (
     make_dataset,
     make_logger,
@@ -35,7 +36,6 @@ from torchrl_maple.cli import (
     resolve_env_id,
     resolve_task,
 )
-from torchrl_maple.baselines import BASELINES, benchmark_summary, maple_schedule, resolve_budget
 from torchrl_maple.io import atomic_write_json
 
 

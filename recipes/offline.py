@@ -16,11 +16,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
-from utils import action_bounds, make_dataset, make_logger, resolve_env_id
 
 from torchrl_maple.baselines import (
     BASELINES,
@@ -30,6 +28,8 @@ from torchrl_maple.baselines import (
     make_baseline,
     resolve_budget,
 )
+from torchrl_maple.cli import make_dataset, make_logger, recipe, resolve_env_id, resolve_task
+from torchrl_maple.envs import env_action_bounds
 from torchrl_maple.io import atomic_write_json
 
 
@@ -51,7 +51,7 @@ def make_offline_trainer(cfg: DictConfig, dataset, env_id: str, out: Path, budge
         name,
         dataset.observation_dim,
         dataset.action_dim,
-        action_bounds=action_bounds(env_id),
+        action_bounds=env_action_bounds(env_id),
         obs_mean=stats.obs_mean,
         obs_std=stats.obs_std,
         hparams=OmegaConf.to_container(cfg.algo.hparams, resolve=True),
@@ -76,7 +76,7 @@ def make_offline_trainer(cfg: DictConfig, dataset, env_id: str, out: Path, budge
     )
 
 
-@hydra.main(version_base=None, config_path="config", config_name="offline")
+@recipe("offline")
 def main(cfg: DictConfig) -> dict:
     name = check_algo(cfg)
     budget = resolve_budget(OmegaConf.to_container(cfg.budget, resolve=True), name)
@@ -85,6 +85,7 @@ def main(cfg: DictConfig) -> dict:
     t0 = time.perf_counter()
     dataset = make_dataset(cfg.dataset, out)
     env_id = resolve_env_id(cfg, dataset)
+    task = resolve_task(cfg, dataset, env_id)
     trainer = make_offline_trainer(cfg, dataset, env_id, out, budget)
     summary = trainer.train()
     summary["seconds"]["total"] = time.perf_counter() - t0
@@ -96,6 +97,7 @@ def main(cfg: DictConfig) -> dict:
         budget=budget["name"],
         env_id=env_id,
         dataset=dataset,
+        task=task,
     )
     atomic_write_json(summary, out / "summary.json")
     return summary

@@ -6,6 +6,7 @@
 defaults:
   - budget: cpu
   - override hydra/launcher: joblib
+  - override hydra/help: recipe
   - _self_
 tasks: [halfcheetah-medium, hopper-medium, walker2d-medium]
 algos: [maple, mopo, iql, cql, td3bc, bc]

@@ -5,6 +5,9 @@ defaults:
   - algo: iql
   - budget: cpu
   - logger: csv
+  - task: null            # null: from the dataset's metadata (names the task in summary.json)
+  - override hydra/output: recipe
+  - override hydra/help: recipe
   - _self_
 env_id: null            # null: the dataset's metadata (env_id), else dataset.env_id
 seed: 0
@@ -13,6 +16,3 @@ progress: true
 resume: false           # true: continue from <run dir>/checkpoints/checkpoint.pt
 batch_size: 256         # CORL's batch size (a budget may set its own)
 eval_max_steps: null    # null: the env's time limit (a budget may set its own)
-hydra:
-  run:
-    dir: outputs/offline/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}

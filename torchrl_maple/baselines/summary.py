@@ -63,12 +63,13 @@ def benchmark_summary(
     budget: str | None,
     env_id: str,
     dataset: OfflineDataset,
-    task: str | None = None,
+    task: str | None = "auto",
     steps_per_epoch: int | None = None,
 ) -> dict:
     """Add ``task, algo, seed, budget, env_id, dataset, updates`` to ``summary``; strict JSON.
 
-    ``task`` defaults to :func:`dataset_task` (env family + the dataset's quality).
+    ``task="auto"`` is :func:`dataset_task` (env family + the dataset's quality); the recipes
+    pass the task they resolved (``None`` for a dataset of unknown quality).
     MAPLE/MOPO curves count epochs: with ``steps_per_epoch`` each curve point gets ``updates``.
     """
     if steps_per_epoch is not None:
@@ -76,7 +77,7 @@ def benchmark_summary(
             point.setdefault("updates", int(point["epoch"]) * steps_per_epoch)
         summary.setdefault("updates", int(summary.get("epochs", 0)) * steps_per_epoch)
     summary.update(
-        task=task or dataset_task(dataset, env_id),
+        task=dataset_task(dataset, env_id) if task == "auto" else task,
         algo=algo,
         seed=int(seed),
         budget=budget,
