@@ -1,10 +1,22 @@
-# The papers' budgets: 1M gradient steps (CORL: evaluation every 5,000 steps, 10 episodes);
-# MAPLE/MOPO: 1000 epochs x 1000 steps, evaluation every epoch (paper App. B).
+# A day of 2 CPU cores for the 3-task x 6-algorithm x 3-seed suite (docs/baselines.md has the
+# estimate): MAPLE/MOPO 40 epochs x 1000 steps = 40,000 updates at the paper's sizes (twice the
+# 20,000 updates at which both stand still on HalfCheetah-medium), evaluated every 5 epochs;
+# the model-free baselines 50,000 updates, evaluated every 5,000 (CORL's cadence); 10 episodes.
 name: cpu
-updates: null
-eval_episodes: null
-dataset_size: 200000
+updates: null           # N: every algorithm runs N gradient steps (MAPLE/MOPO: epochs x steps)
+eval_episodes: null     # K: every algorithm's episodes per evaluation
+dataset_size: 200000    # transitions per dataset recipes/benchmark.py collects
 algos:
-  default: {updates: 1000000, eval_every: 5000, eval_episodes: 10}
-  maple: {updates: 1000000, steps_per_epoch: 1000, eval_every: 1000, eval_episodes: 10}
-  mopo: {updates: 1000000, steps_per_epoch: 1000, eval_every: 1000, eval_episodes: 10}
+  default: {updates: 50000, eval_every: 5000, eval_episodes: 10}
+  maple:
+    updates: 40000
+    steps_per_epoch: 1000
+    eval_every: 5000
+    eval_episodes: 10
+    world_model: {max_seconds: 1800}   # m = 20 does not reach early stopping in 40 min here
+  mopo:
+    updates: 40000
+    steps_per_epoch: 1000
+    eval_every: 5000
+    eval_episodes: 10
+    world_model: {max_seconds: 900}
