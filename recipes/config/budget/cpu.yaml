@@ -1,13 +1,16 @@
 # A day of 2 CPU cores for the 3-task x 6-algorithm x 3-seed suite (docs/baselines.md has the
 # estimate): MAPLE/MOPO 40 epochs x 1000 steps = 40,000 updates at the paper's sizes (twice the
 # 20,000 updates at which both stand still on HalfCheetah-medium), evaluated every 5 epochs;
-# the model-free baselines 50,000 updates, evaluated every 5,000 (CORL's cadence); 10 episodes.
+# the model-free baselines 50,000 updates, evaluated every 5,000 (CORL's cadence), except CQL,
+# ten times costlier per update (10 sampled actions x 3 through two 3 x 256 critics): 20,000,
+# evaluated every 2,500; 10 episodes.
 name: cpu
 updates: null           # N: every algorithm runs N gradient steps (MAPLE/MOPO: epochs x steps)
 eval_episodes: null     # K: every algorithm's episodes per evaluation
 dataset_size: 200000    # transitions per dataset recipes/benchmark.py collects
 algos:
   default: {updates: 50000, eval_every: 5000, eval_episodes: 10}
+  cql: {updates: 20000, eval_every: 2500, eval_episodes: 10}
   maple:
     updates: 40000
     steps_per_epoch: 1000
