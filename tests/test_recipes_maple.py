@@ -31,6 +31,15 @@ def _cfg_job(*overrides: str) -> dict:
     return yaml.safe_load(out.stdout)
 
 
+def _compose(*overrides: str) -> dict:
+    """The recipe's config as hydra composes it (in-process, resolved)."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
+        return OmegaConf.to_container(compose("maple", overrides=list(overrides)), resolve=True)
+
+
 @pytest.mark.parametrize(("algo", "horizon", "coef"), [("maple", 10, 0.25), ("mopo", 5, 0.5)])
 def test_smoke_run_writes_summary(halfcheetah_5k, tmp_path, algo, horizon, coef):
     path, _ = halfcheetah_5k
@@ -77,7 +86,7 @@ def test_task_group_sets_per_task_h_and_lambda():
         ("mopo", "hopper-medium"): (5, 5.0),
     }
     for (algo, task), (horizon, coef) in expected.items():
-        shown = _cfg_job(f"algo={algo}", f"task={task}")
+        shown = _compose(f"algo={algo}", f"task={task}")
         assert (shown["algo"]["horizon"], shown["algo"]["penalty_coef"]) == (horizon, coef)
         assert shown["task"]["env_id"].split("-")[0].lower() == task.split("-")[0]
 
@@ -168,3 +177,35 @@ def test_library_never_imports_hydra():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "[]"
+
+
+def test_resolve_task_from_metadata_file_name_or_nothing(caplog):
+    from types import SimpleNamespace as Dataset
+
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_maple.cli import resolve_task
+
+    cases = [  # (metadata, file name, env id) -> task
+        ({"quality": "medium-replay"}, "x.hdf5", "Hopper-v5", "hopper-medium-replay"),
+        ({"behavior_policy": "random"}, "x.hdf5", "HalfCheetah-v5", "halfcheetah-random"),
+        ({}, "walker2d-medium-expert-v2.hdf5", "Walker2d-v5", "walker2d-medium-expert"),
+        ({}, "data.hdf5", "Hopper-v5", None),
+        ({"quality": "medium"}, "x.hdf5", "Pendulum-v1", None),
+    ]
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
+        for meta, name, env_id, expected in cases:
+            cfg = compose("maple", overrides=["algo=mopo"])
+            caplog.clear()
+            dataset = Dataset(metadata=meta, path=name)
+            assert resolve_task(cfg, dataset, env_id) == expected
+            warnings = [r for r in caplog.records if r.levelname == "WARNING"]
+            assert len(warnings) == (expected is None)
+            if expected == "walker2d-medium-expert":
+                assert (cfg.algo.horizon, cfg.algo.penalty_coef) == (1, 2.0)  # MOPO's values
+            if expected is None:
+                assert (cfg.algo.horizon, cfg.algo.penalty_coef) == (5, 1.0)  # the defaults
+                assert name in warnings[0].getMessage()
+        cfg = compose("maple", overrides=["task=hopper-medium"])
+        with pytest.raises(ValueError, match="task=halfcheetah-medium"):
+            resolve_task(cfg, Dataset(metadata={}, path="hc.hdf5"), "HalfCheetah-v5")
