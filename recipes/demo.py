@@ -34,6 +34,7 @@ from torchrl_maple.console import tqdm_logging
 from torchrl_maple.data import collect_dataset, read_d4rl
 from torchrl_maple.evaluation import safe_normalized_score
 from torchrl_maple.io import atomic_write_json
+from torchrl_maple.precision import DEFAULT_PRECISION
 
 CONFIG_DIR = str(Path(__file__).resolve().parent / "config")
 ENV_ID = "HalfCheetah-v5"
@@ -42,6 +43,10 @@ ENV_ID = "HalfCheetah-v5"
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="outputs/demo")
+    p.add_argument("--env", default=ENV_ID, help="gymnasium id with a shipped medium snapshot")
+    p.add_argument("--precision", default=DEFAULT_PRECISION, choices=["bf16", "fp32"])
+    p.add_argument("--batch-size", type=int, default=32, help="MAPLE segments per update")
+    p.add_argument("--algos", nargs="+", default=["maple", "mopo"], choices=["maple", "mopo"])
     p.add_argument("--size", type=int, default=20_000, help="transitions in the dataset")
     p.add_argument("--members", type=int, default=7, help="ensemble members (paper: 20)")
     p.add_argument("--epochs", type=int, default=10, help="policy epochs (paper: 1000)")
@@ -58,17 +63,17 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def make_demo_dataset(path: Path, size: int, seed: int):
+def make_demo_dataset(env_id: str, path: Path, size: int, seed: int):
     """The shipped medium snapshot's data when available, else uniform-random actions."""
     if path.exists():
         return read_d4rl(path)
     try:
         from torchrl_maple.behavior.datasets import collect_quality
 
-        return collect_quality(ENV_ID, "medium", size=size, seed=seed, path=path)
+        return collect_quality(env_id, "medium", size=size, seed=seed, path=path)
     except (ImportError, FileNotFoundError, KeyError, ValueError) as err:
         print(f"[demo] no shipped medium snapshot ({type(err).__name__}): random data")
-    collect_dataset(ENV_ID, size, seed=seed, path=path, behavior="random")
+    collect_dataset(env_id, size, seed=seed, path=path, behavior="random")
     return read_d4rl(path)
 
 
@@ -85,12 +90,13 @@ def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
     cfg = compose(
         [
             f"algo={algo}",
-            f"task={task_name(ENV_ID, dataset_quality(dataset)) or 'null'}",  # per-task H, lambda
+            f"task={task_name(args.env, dataset_quality(dataset)) or 'null'}",  # per-task H, lambda
             f"seed={args.seed}",
+            f"precision={args.precision}",
             "progress=true",
             "trainer.rollout_batch_size=2000",
             f"trainer.model_pool_size={pool}",
-            f"trainer.batch_size={32 if algo == 'maple' else 256}",
+            f"trainer.batch_size={args.batch_size if algo == 'maple' else 256}",
             f"trainer.steps_per_epoch={args.steps}",
             f"trainer.epochs={args.epochs}",
             f"trainer.eval_every={args.eval_every}",
@@ -100,14 +106,14 @@ def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
     )
     run_dir = out / algo
     logger = make_logger(cfg.logger, str(run_dir), algo)
-    trainer = make_trainer(cfg, dataset, model, ENV_ID, str(run_dir), logger=logger)
+    trainer = make_trainer(cfg, dataset, model, args.env, str(run_dir), logger=logger)
     summary = trainer.train()
     summary["H"] = trainer.config.horizon
     summary["lambda"] = trainer.model_env.penalty_coef
     return summary
 
 
-def plot(summaries: dict, behaviour_score: float | None, path: Path) -> None:
+def plot(summaries: dict, behaviour_score: float | None, path: Path, env_id: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -126,7 +132,7 @@ def plot(summaries: dict, behaviour_score: float | None, path: Path) -> None:
         ax.axhline(behaviour_score, color="grey", ls="--", label="behaviour (data)")
     ax.set_xlabel("epoch")
     ax.set_ylabel("D4RL normalized score")
-    ax.set_title(f"{ENV_ID}, reduced scale")
+    ax.set_title(f"{env_id}, reduced scale")
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -139,9 +145,11 @@ def main(argv=None) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    dataset = make_demo_dataset(out / f"halfcheetah-demo-{args.size}.hdf5", args.size, args.seed)
+    name = f"{args.env.split('-')[0].lower()}-demo-{args.size}.hdf5"
+    dataset = make_demo_dataset(args.env, out / name, args.size, args.seed)
     wm_cfg = compose(
         [
+            f"precision={args.precision}",
             f"world_model.num_members={args.members}",
             f"world_model.num_elites={max(1, int(args.members / 7 * 5))}",
             "world_model.max_seconds=150",
@@ -152,10 +160,10 @@ def main(argv=None) -> dict:
         f"[demo] world model: {args.members} members, holdout MSE (elites) "
         f"{report.get('holdout_mse_elites', float('nan')):.4f}, {report.get('epochs')} epochs"
     )
-    summaries = {algo: run_algo(algo, args, dataset, model, out) for algo in ("maple", "mopo")}
+    summaries = {algo: run_algo(algo, args, dataset, model, out) for algo in args.algos}
     behaviour = dataset.stats.return_mean
-    behaviour_score = safe_normalized_score(behaviour, ENV_ID)
-    plot(summaries, behaviour_score, out / "learning_curves.png")
+    behaviour_score = safe_normalized_score(behaviour, args.env)
+    plot(summaries, behaviour_score, out / "learning_curves.png", args.env)
     rows = [("behaviour data", behaviour, behaviour_score, behaviour, behaviour_score, "-", "-")]
     rows += [
         (
@@ -170,7 +178,7 @@ def main(argv=None) -> dict:
         for a, s in summaries.items()
     ]
     print(
-        f"\n{ENV_ID}: {len(dataset)} transitions ({dataset.metadata.get('behavior_policy')}), "
+        f"\n{args.env}: {len(dataset)} transitions ({dataset.metadata.get('behavior_policy')}), "
         f"{args.epochs} epochs x {args.steps} steps, {args.eval_episodes} eval episodes"
     )
     print("| algo | last return | last score | best return | best score | H | lambda |")
