@@ -27,7 +27,8 @@ from torchrl_maple import keys as K
 from torchrl_maple.data.stats import DatasetStats
 from torchrl_maple.envs.termination import get_termination
 from torchrl_maple.modules.dynamics import GaussianEnsemble
-from torchrl_maple.precision import DEFAULT_PRECISION, autocast, check_precision
+from torchrl_maple.modules.mixed_precision import mixed_precision_policy
+from torchrl_maple.precision import DEFAULT_PRECISION, check_precision
 
 
 def default_clip_bounds(stats: DatasetStats) -> tuple[torch.Tensor, torch.Tensor]:
@@ -375,32 +376,14 @@ def imagine(
     """
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon}")
-    precision = getattr(env, "precision", "fp32")
-    if policy is not None and precision != "fp32":
-        policy = _Float32Outputs(policy, precision, env.device)
+    if policy is not None:
+        policy = mixed_precision_policy(policy, getattr(env, "precision", "fp32"))
     with torch.no_grad():
         td = env.reset() if start_td is None else env.reset(start_td.clone(False))
         traj = env.rollout(
             horizon, policy, auto_reset=False, tensordict=td, break_when_any_done=False
         )
     return add_valid_mask(traj)
-
-
-class _Float32Outputs:
-    """Run ``policy`` under ``autocast(precision)`` and cast what it writes back to float32, so
-    that the trajectory (actions, hidden states) is float32 whatever the policy's layers do."""
-
-    def __init__(self, policy, precision: str, device):
-        self.policy, self.precision, self.device = policy, precision, device
-
-    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
-        with autocast(self.precision, self.device):
-            out = self.policy(tensordict)
-        return out.apply(_float32, filter_empty=False)
-
-
-def _float32(x: torch.Tensor) -> torch.Tensor:
-    return x.float() if x.is_floating_point() and x.dtype != torch.float32 else x
 
 
 def add_valid_mask(traj: TensorDictBase) -> TensorDictBase:

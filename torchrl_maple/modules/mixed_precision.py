@@ -9,7 +9,11 @@ come out of a float32 product; it costs a ``[*, 256] x [256, <= 12]`` product.
 from __future__ import annotations
 
 import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from torch import nn
+
+from torchrl_maple.precision import autocast, check_precision
 
 
 class Float32Linear(nn.Linear):
@@ -34,3 +38,43 @@ class Float32Linear(nn.Linear):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         with torch.autocast(x.device.type, enabled=False):
             return nn.functional.linear(x.float(), self.weight, self.bias)
+
+
+class MixedPrecisionPolicy(TensorDictModuleBase):
+    """Run ``policy`` under ``autocast(precision)`` and write its float outputs in float32.
+
+    The imagined rollouts' policy (``phi_p`` + actor) then runs its hidden products in
+    bfloat16 while every action and recurrent state it writes into the trajectory is float32,
+    whatever its layers compute in. ``"fp32"`` returns the policy itself
+    (:func:`mixed_precision_policy`).
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> from tensordict.nn import TensorDictModule
+        >>> net = TensorDictModule(nn.Linear(3, 2), in_keys=["observation"], out_keys=["action"])
+        >>> policy = mixed_precision_policy(net, "bf16")
+        >>> policy(TensorDict({"observation": torch.ones(4, 3)}, [4]))["action"].dtype
+        torch.float32
+    """
+
+    def __init__(self, policy, precision: str):
+        super().__init__()
+        self.policy, self.precision = policy, check_precision(precision)
+        self.in_keys = list(getattr(policy, "in_keys", []))
+        self.out_keys = list(getattr(policy, "out_keys", []))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        with autocast(self.precision, tensordict.device or "cpu"):
+            out = self.policy(tensordict)
+        for key in self.out_keys or list(out.keys(True, True)):
+            value = out.get(key, None)
+            if isinstance(value, torch.Tensor) and value.dtype in (torch.bfloat16, torch.float16):
+                out.set(key, value.float())
+        return out
+
+
+def mixed_precision_policy(policy, precision: str):
+    """``policy`` wrapped in :class:`MixedPrecisionPolicy` for ``"bf16"``; as is for ``"fp32"``."""
+    if check_precision(precision) == "fp32" or isinstance(policy, MixedPrecisionPolicy):
+        return policy
+    return MixedPrecisionPolicy(policy, precision)

@@ -29,8 +29,10 @@ from torchrl_maple import keys as K
 from torchrl_maple.data import make_fifo_buffer, make_segment_buffer, make_segments, segment_steps
 from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.envs.model_env import add_valid_mask
+from torchrl_maple.modules.mixed_precision import mixed_precision_policy
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss
 from torchrl_maple.trainers.base import OfflineTrainer
+from torchrl_maple.trainers.world_model import make_adam
 
 STEP_KEYS = (
     K.OBSERVATION,
@@ -166,7 +168,7 @@ class MapleTrainer(OfflineTrainer):
         frames = cfg.rollout_batch_size * cfg.horizon
         super().__init__(
             loss_module=loss,
-            optimizer=torch.optim.Adam(groups, lr=cfg.lr),
+            optimizer=make_adam(groups, cfg.lr, loss.sac.log_alpha.device),  # fused Adam
             sample_batch=self.sample_batch,
             epochs=cfg.epochs,
             steps_per_epoch=cfg.steps_per_epoch,
@@ -190,9 +192,10 @@ class MapleTrainer(OfflineTrainer):
     def _make_collector(self, loss: SequenceSACLoss, frames: int) -> Collector:
         """One batch = one rollout round ``[N, H]``: fresh starts at every round, sampled
         actions, no reset of finished rows (``valid`` masks them)."""
+        precision = getattr(self.model_env, "precision", "fp32")
         return Collector(
             self.model_env,
-            loss.policy,
+            mixed_precision_policy(loss.policy, precision),  # bf16 products, fp32 outputs
             frames_per_batch=frames,
             total_frames=-1,
             reset_at_each_iter=True,
