@@ -22,8 +22,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.baselines import (
     BASELINES,
+    BaselineTrainer,
     OfflineConfig,
-    OfflineTrainer,
     benchmark_summary,
     make_baseline,
     resolve_budget,
@@ -64,13 +64,13 @@ def make_offline_trainer(cfg: DictConfig, dataset, env_id: str, out: Path, budge
         eval_max_steps=budget["eval_max_steps"] or cfg.get("eval_max_steps"),
         seed=int(cfg.seed),
     )
-    return OfflineTrainer(
+    return BaselineTrainer(
         dataset,
         baseline,
         config,
         env_id,
         logger=make_logger(cfg.logger, str(out), name),
-        checkpoint_path=out / "checkpoints" / "checkpoint.pt",
+        checkpoint_dir=out / "checkpoints",
         resume=bool(cfg.resume),
         progress=bool(cfg.progress),
     )

@@ -10,8 +10,8 @@ from tensordict import TensorDict
 from torchrl_maple.baselines import (
     BASELINES,
     DEFAULTS,
+    BaselineTrainer,
     OfflineConfig,
-    OfflineTrainer,
     make_baseline,
 )
 
@@ -122,7 +122,7 @@ def _train(name, dataset, updates):
         hparams=SMALL[name],
     )
     cfg = OfflineConfig(updates=updates, batch_size=128, eval_every=updates, eval_episodes=5)
-    return OfflineTrainer(dataset, b, cfg, ENV, progress=False).train()
+    return BaselineTrainer(dataset, b, cfg, ENV, progress=False).train()
 
 
 def _random_return() -> float:
@@ -146,21 +146,20 @@ def test_offline_rl_beats_the_random_policy(pendulum_medium, name, updates):
 
 
 def test_resume_continues_where_the_killed_run_stopped(pendulum_medium, tmp_path):
-    def trainer(updates, resume, ckpt):
+    def trainer(updates, resume, ckpt_dir):
         torch.manual_seed(0)
         b = make_baseline("bc", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["bc"])
         cfg = OfflineConfig(
             updates=updates, batch_size=32, eval_every=20, eval_episodes=1, eval_max_steps=20
         )
-        return OfflineTrainer(
-            pendulum_medium, b, cfg, ENV, progress=False, resume=resume, checkpoint_path=ckpt
+        return BaselineTrainer(
+            pendulum_medium, b, cfg, ENV, progress=False, resume=resume, checkpoint_dir=ckpt_dir
         )
 
-    reference = trainer(60, False, tmp_path / "ref.pt")
+    reference = trainer(60, False, tmp_path / "ref")
     ref_summary = reference.train()
-    trainer(40, False, tmp_path / "run.pt").train()  # "killed" after its checkpoint at 40
-    resumed = trainer(60, True, tmp_path / "run.pt")
-    assert resumed.updates == 40 and resumed.resumed_from is not None
+    trainer(40, False, tmp_path / "run").train()  # "killed" after its checkpoint at 40
+    resumed = trainer(60, True, tmp_path / "run")
     summary = resumed.train()
     assert summary["updates"] == 60
     assert [p["updates"] for p in summary["curve"]] == [20, 40, 60]
@@ -171,13 +170,35 @@ def test_resume_continues_where_the_killed_run_stopped(pendulum_medium, tmp_path
 
 
 def test_a_checkpoint_of_another_algo_is_refused(pendulum_medium, tmp_path):
+    from torchrl_maple.checkpoint import CheckpointError
+
     cfg = OfflineConfig(updates=10, batch_size=16, eval_every=10, eval_episodes=1, eval_max_steps=5)
     bc = make_baseline("bc", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["bc"])
-    OfflineTrainer(
-        pendulum_medium, bc, cfg, ENV, progress=False, checkpoint_path=tmp_path / "c.pt"
-    ).train()
+    BaselineTrainer(pendulum_medium, bc, cfg, ENV, progress=False, checkpoint_dir=tmp_path).train()
     td3 = make_baseline("td3bc", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["td3bc"])
-    with pytest.raises(ValueError, match="not a td3bc offline checkpoint"):
-        OfflineTrainer(
-            pendulum_medium, td3, cfg, ENV, resume=True, checkpoint_path=tmp_path / "c.pt"
-        )
+    trainer = BaselineTrainer(
+        pendulum_medium, td3, cfg, ENV, progress=False, resume=True, checkpoint_dir=tmp_path
+    )
+    with pytest.raises(CheckpointError, match="td3bc"):
+        trainer.train()
+
+
+def test_td3bc_steps_its_actor_and_targets_every_second_update(pendulum_medium):
+    cfg = OfflineConfig(updates=3, batch_size=16, eval_every=3, eval_episodes=1, eval_max_steps=5)
+    b = make_baseline("td3bc", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["td3bc"])
+    trainer = BaselineTrainer(pendulum_medium, b, cfg, ENV, progress=False)
+    actor = b.groups["actor"].params[0]
+    snapshots = [actor.detach().clone()]
+    trainer.register_op("post_optim", lambda: snapshots.append(actor.detach().clone()))
+    trainer.train()
+    moved = [not torch.equal(a, b) for a, b in zip(snapshots, snapshots[1:])]
+    assert moved == [False, True, False] and trainer.updates == 3
+
+
+def test_iql_actor_lr_follows_a_cosine_over_the_run(pendulum_medium):
+    cfg = OfflineConfig(updates=4, batch_size=16, eval_every=4, eval_episodes=1, eval_max_steps=5)
+    b = make_baseline("iql", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["iql"])
+    trainer = BaselineTrainer(pendulum_medium, b, cfg, ENV, progress=False)
+    trainer.train()
+    lrs = [g["lr"] for g in trainer.optimizer.param_groups]  # actor, qvalue, value
+    assert lrs[0] == pytest.approx(0.0, abs=1e-12) and lrs[1] == lrs[2] == 3e-4

@@ -10,15 +10,16 @@ from torchrl_maple.baselines.networks import (
     make_value,
 )
 from torchrl_maple.baselines.summary import benchmark_summary, dataset_task, strict_json
-from torchrl_maple.baselines.trainer import OfflineConfig, OfflineTrainer
+from torchrl_maple.baselines.trainer import BaselineTrainer, GroupedLoss, OfflineConfig
 
 __all__ = [
     "BASELINES",
     "DEFAULTS",
     "Baseline",
+    "BaselineTrainer",
+    "GroupedLoss",
     "ObservationNormalizer",
     "OfflineConfig",
-    "OfflineTrainer",
     "OptimGroup",
     "benchmark_summary",
     "dataset_task",

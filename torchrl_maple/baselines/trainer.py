@@ -1,32 +1,34 @@
-"""Offline training loop of the model-free baselines (IQL, CQL, TD3+BC, BC).
+"""Offline training of the model-free baselines (IQL, CQL, TD3+BC, BC) on the package's
+:class:`~torchrl_maple.trainers.OfflineTrainer` base (a ``torchrl.trainers.Trainer``).
 
-Transitions are sampled uniformly from a TorchRL ``TensorDictReplayBuffer`` holding the whole
-:class:`~torchrl_maple.data.OfflineDataset`; each update steps every optimizer group that is due
-on the sum of its loss terms, then the target networks. Every ``eval_every`` updates the policy
-is deployed in the real env with MAPLE's evaluation (:func:`evaluate_policy`, deterministic
-actions, the same seeds), the metrics go to a TorchRL logger, and an atomic checkpoint is
-written, from which a killed run resumes. ``summary()`` has the keys of MAPLE's summary.
+An epoch is ``eval_every`` gradient updates on uniform batches of a TorchRL
+``TensorDictReplayBuffer`` holding the whole :class:`~torchrl_maple.data.OfflineDataset`
+(nothing is collected: the base's ``EpochClock``), then MAPLE's
+:class:`~torchrl_maple.trainers.Evaluation` in the real env (the same deterministic deployment and
+seeds), :class:`~torchrl_maple.trainers.LogMetrics` to a TorchRL logger and an atomic
+:class:`~torchrl_maple.trainers.Checkpointing` checkpoint (kind = the algo), from which a killed
+run resumes. One Adam holds a parameter group per :class:`OptimGroup` (its own lr); a group that
+is not due at a step (TD3+BC's delayed actor) contributes its terms detached, so its parameters
+get no gradient and Adam leaves them alone.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import random
-import time
 from dataclasses import asdict, dataclass
 
-import numpy as np
 import torch
-from tqdm import tqdm
+from tensordict import TensorDict, TensorDictBase
+from torchrl.objectives import LossModule
 
 from torchrl_maple import keys as K
+from torchrl_maple.baselines.budget import maple_schedule
 from torchrl_maple.baselines.losses import Baseline
 from torchrl_maple.data import OfflineDataset, make_transition_buffer
-from torchrl_maple.evaluation import evaluate_policy
-from torchrl_maple.io import atomic_torch_save
+from torchrl_maple.evaluation import gym_env_factory
+from torchrl_maple.trainers import Checkpointing, Evaluation, LogMetrics, OfflineTrainer
 
-CHECKPOINT_FORMAT = "torchrl_maple.offline_checkpoint/1"
 BATCH_KEYS = (
     K.OBSERVATION,
     K.ACTION,
@@ -39,7 +41,7 @@ BATCH_KEYS = (
 
 @dataclass
 class OfflineConfig:
-    """Schedule of an offline run; an evaluation ``epoch`` is ``eval_every`` updates."""
+    """Schedule of a baseline run: ``updates`` steps, an evaluation every ``eval_every``."""
 
     updates: int = 1_000_000
     batch_size: int = 256
@@ -56,17 +58,42 @@ class OfflineConfig:
                 raise ValueError(f"OfflineConfig.{name} must be a positive int, got {value!r}")
 
 
-class OfflineTrainer:
+class GroupedLoss(LossModule):
+    """A baseline's TorchRL loss as ``loss_<group>`` entries (the sums of each group's terms).
+
+    Terms outside the groups (CQL's ``loss_actor_bc``) are dropped; a group not due at the
+    current step (``step % every``) is returned detached. Other scalars are kept for logging.
+    """
+
+    def __init__(self, baseline: Baseline):
+        super().__init__()
+        self.inner = baseline.loss
+        self.groups = baseline.groups
+        self.step = 1
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        out = self.inner(tensordict)
+        result = {}
+        for name, group in self.groups.items():
+            value = sum(out[t] for t in group.terms)
+            result[f"loss_{name}"] = value if self.step % group.every == 0 else value.detach()
+        for key, value in out.items():
+            if not key.startswith("loss") and value.numel() == 1:
+                result[key] = value.detach()
+        return TensorDict(result, [])
+
+
+class BaselineTrainer(OfflineTrainer):
     """Train a :class:`Baseline` on ``dataset`` for ``config.updates`` gradient steps.
 
     Args:
         dataset: the offline data.
         baseline: from :func:`~torchrl_maple.baselines.make_baseline`.
-        config: an :class:`OfflineConfig`.
+        config: an :class:`OfflineConfig` (``updates`` a multiple of ``eval_every``, or less).
         env_id: the real env to deploy in (a gymnasium id or a D4RL-style name).
-        logger: a TorchRL logger (``log_scalar(name, value, step)``), or ``None``.
-        checkpoint_path: where the latest checkpoint goes (``None``: no checkpoints).
-        resume: restore ``checkpoint_path`` first when it exists.
+        logger: a TorchRL logger, or ``None``.
+        checkpoint_dir: where ``checkpoint.pt`` goes after every evaluation (``None``: none).
+        resume: restore ``checkpoint_dir/checkpoint.pt`` first when it exists.
     """
 
     def __init__(
@@ -77,181 +104,92 @@ class OfflineTrainer:
         env_id: str,
         *,
         logger=None,
-        checkpoint_path: str | os.PathLike | None = None,
+        checkpoint_dir: str | os.PathLike | None = None,
         resume: bool = False,
         progress: bool = True,
     ):
+        self.kind = baseline.name
         self.config, self.baseline, self.env_id = config, baseline, env_id
-        self.logger, self.progress = logger, progress
-        self.checkpoint_path = None if checkpoint_path is None else os.fspath(checkpoint_path)
+        sched = maple_schedule(config.updates, config.eval_every, config.eval_every)
         torch.manual_seed(config.seed)
-        np.random.seed(config.seed)
-        random.seed(config.seed)
-        data = dataset.data.select(*BATCH_KEYS)
-        self.buffer = make_transition_buffer(data, config.batch_size)
-        self.optimizers = {
-            name: torch.optim.Adam(g.params, lr=g.lr) for name, g in baseline.groups.items()
-        }
-        self.schedulers = {
-            name: torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizers[name], config.updates)
-            for name in baseline.cosine_groups
-        }
-        self.updates = 0
-        self.history: list[dict] = []
-        self.seconds = {"updates": 0.0, "evaluation": 0.0}
-        self.resumed_from = None
-        if resume and self.checkpoint_path and os.path.isfile(self.checkpoint_path):
-            self.load(self.checkpoint_path)
-
-    # ---------------------------------------------------------------- updates
-    def update(self, batch) -> dict[str, torch.Tensor]:
-        """One gradient step of every due group on ``batch``; returns the detached terms."""
-        out = self.baseline.loss(batch)
-        step = self.updates + 1
-        due = [n for n, g in self.baseline.groups.items() if step % g.every == 0]
-        total = sum(out[t] for n in due for t in self.baseline.groups[n].terms)
-        for name in due:
-            self.optimizers[name].zero_grad(set_to_none=True)
-        total.backward()
-        for name in due:
-            self.optimizers[name].step()
-            if name in self.schedulers:
-                self.schedulers[name].step()
-        if self.baseline.target_updater is not None and step % self.baseline.target_every == 0:
-            self.baseline.target_updater.step()
-        self.updates = step
-        return {k: v.detach() for k, v in out.items() if v.numel() == 1}
-
-    def evaluate(self) -> dict:
-        return evaluate_policy(
-            self.baseline.policy,
-            self.env_id,
-            episodes=self.config.eval_episodes,
-            seed=self.config.eval_seed,
-            max_steps=self.config.eval_max_steps,
-        )
-
-    def _period(self, n: int) -> dict:
-        t0 = time.perf_counter()
-        totals: dict[str, torch.Tensor] = {}
-        for _ in range(n):
-            for k, v in self.update(self.buffer.sample()).items():
-                totals[k] = totals.get(k, 0.0) + v
-        self.seconds["updates"] += time.perf_counter() - t0
-        return {f"train/{k}": float(v) / n for k, v in totals.items()}
-
-    def train(self) -> dict:
-        """Run updates ``self.updates .. config.updates``; returns :meth:`summary`."""
-        cfg = self.config
-        bar = tqdm(
-            total=cfg.updates,
-            initial=self.updates,
-            desc=self.baseline.name,
-            unit="upd",
-            disable=not self.progress,
-        )
-        while self.updates < cfg.updates:
-            n = min(cfg.eval_every - self.updates % cfg.eval_every, cfg.updates - self.updates)
-            metrics = self._period(n)
-            t0 = time.perf_counter()
-            ev = self.evaluate()
-            self.seconds["evaluation"] += time.perf_counter() - t0
-            metrics.update(
-                {
-                    "eval/return": ev["return"],
-                    "eval/return_std": ev["return_std"],
-                    "eval/normalized_score": ev["normalized_score"],
-                }
+        buffer = make_transition_buffer(dataset.data.select(*BATCH_KEYS), config.batch_size)
+        groups = [{"params": g.params, "lr": g.lr} for g in baseline.groups.values()]
+        optimizer = torch.optim.Adam(groups)
+        hooks = [
+            Evaluation(
+                gym_env_factory(env_id, num_envs=config.eval_episodes),
+                episodes=config.eval_episodes,
+                every=1,
+                seed=config.eval_seed,
+                max_steps=config.eval_max_steps,
+                env_id=env_id,
             )
-            metrics = {"epoch": len(self.history) + 1, "updates": self.updates, **metrics}
-            self.history.append(metrics)
-            self._log(metrics)
-            if self.checkpoint_path:
-                self.save(self.checkpoint_path)
-            bar.update(n)
-            bar.set_postfix(ret=f"{ev['return']:.4g}", refresh=False)
-        bar.close()
-        return self.summary()
+        ]
+        if checkpoint_dir is not None:
+            hooks.append(Checkpointing(os.fspath(checkpoint_dir), every=1, resume=resume))
+        if logger is not None:
+            hooks.append(LogMetrics(logger))
+        self.grouped = GroupedLoss(baseline)
+        super().__init__(
+            loss_module=self.grouped,
+            optimizer=optimizer,
+            sample_batch=buffer.sample,
+            epochs=sched["epochs"],
+            steps_per_epoch=sched["steps_per_epoch"],
+            policy=baseline.policy,
+            hooks=hooks,
+            progress=progress,
+            name=baseline.name,
+        )
+        self.buffer, self.updates = buffer, 0
+        total = config.updates
+        cosine = [n in baseline.cosine_groups for n in baseline.groups]
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(
+            optimizer, [_cosine(total) if c else _constant for c in cosine]
+        )
+        self.register_op("process_optim_batch", self._mark_step)
+        self.register_op("post_optim", self._after_step)
 
-    def _log(self, metrics: dict) -> None:
-        if self.logger is None:
-            return
-        for name, value in metrics.items():
-            if (
-                name not in ("epoch", "updates")
-                and isinstance(value, float)
-                and math.isfinite(value)
-            ):
-                self.logger.log_scalar(name, value, step=self.updates)
+    def _mark_step(self, batch: TensorDictBase) -> TensorDictBase:
+        self.grouped.step = self.updates + 1
+        return batch
 
-    # ---------------------------------------------------------------- state
-    def state(self) -> dict:
+    def _after_step(self) -> None:
+        self.updates += 1
+        updater = self.baseline.target_updater
+        if updater is not None and self.updates % self.baseline.target_every == 0:
+            updater.step()
+        self.scheduler.step()
+
+    def checkpoint_state(self) -> dict:
         return {
-            "format": CHECKPOINT_FORMAT,
-            "algo": self.baseline.name,
+            **super().checkpoint_state(),
             "updates": self.updates,
-            "loss": self.baseline.loss.state_dict(),
-            "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
-            "schedulers": {k: s.state_dict() for k, s in self.schedulers.items()},
-            "history": list(self.history),
-            "seconds": dict(self.seconds),
-            "config": asdict(self.config),
-            "rng": {
-                "torch": torch.get_rng_state(),
-                "numpy": np.random.get_state(),
-                "python": random.getstate(),
-            },
+            "scheduler": self.scheduler.state_dict(),
         }
 
-    def save(self, path) -> None:
-        atomic_torch_save(self.state(), path)
-
-    def load(self, path) -> None:
-        state = torch.load(path, weights_only=False)
-        if state.get("format") != CHECKPOINT_FORMAT or state.get("algo") != self.baseline.name:
-            raise ValueError(
-                f"{path} is not a {self.baseline.name} offline checkpoint "
-                f"(format {state.get('format')!r}, algo {state.get('algo')!r}): delete it or "
-                "run without resume"
-            )
-        self.baseline.loss.load_state_dict(state["loss"])
-        for k, o in self.optimizers.items():
-            o.load_state_dict(state["optimizers"][k])
-        for k, s in self.schedulers.items():
-            s.load_state_dict(state["schedulers"][k])
-        self.updates, self.history = state["updates"], list(state["history"])
-        self.seconds = dict(state["seconds"])
-        torch.set_rng_state(state["rng"]["torch"])
-        np.random.set_state(state["rng"]["numpy"])
-        random.setstate(state["rng"]["python"])
-        self.resumed_from = os.fspath(path)
+    def restore(self, state: dict, path: str = "checkpoint") -> None:
+        super().restore(state, path)
+        self.updates = int(state["updates"])
+        self.scheduler.load_state_dict(state["scheduler"])
 
     def summary(self) -> dict:
-        """MAPLE's summary keys (``last_*``, ``best_*``, ``curve``) plus ``updates``."""
-        out = {
-            "updates": self.updates,
-            "epochs": len(self.history),
-            "config": asdict(self.config),
-            "seconds": dict(self.seconds),
-            "hparams": self.baseline.hparams,
-        }
-        if self.history:
-            best = max(self.history, key=lambda m: m["eval/return"])
-            last = self.history[-1]
-            out.update(
-                last_return=last["eval/return"],
-                last_normalized_score=last["eval/normalized_score"],
-                best_return=best["eval/return"],
-                best_normalized_score=best["eval/normalized_score"],
-                best_epoch=best["epoch"],
-                curve=[
-                    {
-                        "epoch": m["epoch"],
-                        "updates": m["updates"],
-                        "return": m["eval/return"],
-                        "normalized_score": m["eval/normalized_score"],
-                    }
-                    for m in self.history
-                ],
-            )
+        """The base's summary (``last_*``, ``best_*``, ``curve``) with ``updates`` per point."""
+        out = super().summary()
+        for point in out.get("curve", []):
+            point["updates"] = point["epoch"] * self.steps_per_epoch
+        out.update(updates=self.updates, config=asdict(self.config), hparams=self.baseline.hparams)
         return out
+
+
+def _constant(step: int) -> float:
+    return 1.0
+
+
+def _cosine(total: int):
+    """``CosineAnnealingLR(T_max=total)``'s factor as a ``LambdaLR`` function (CORL's IQL)."""
+
+    def factor(step: int) -> float:
+        return 0.5 * (1.0 + math.cos(math.pi * min(step, total) / total))
+
+    return factor
