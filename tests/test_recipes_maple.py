@@ -209,3 +209,8 @@ def test_resolve_task_from_metadata_file_name_or_nothing(caplog):
         cfg = compose("maple", overrides=["task=hopper-medium"])
         with pytest.raises(ValueError, match="task=halfcheetah-medium"):
             resolve_task(cfg, Dataset(metadata={}, path="hc.hdf5"), "HalfCheetah-v5")
+        cfg = compose("maple")
+    # outside a hydra context, the checkout's recipes/config is read
+    dataset = Dataset(metadata={"quality": "medium-expert"}, path="x.hdf5")
+    assert resolve_task(cfg, dataset, "HalfCheetah-v5") == "halfcheetah-medium-expert"
+    assert (cfg.algo.horizon, cfg.algo.penalty_coef) == (10, 5.0)  # App. B.3's exception

@@ -16,8 +16,10 @@ warning.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
@@ -77,25 +79,40 @@ def task_env_id(cfg: DictConfig) -> str | None:
     return OmegaConf.select(cfg, "task.env_id", default=None)
 
 
-def _known_tasks() -> list[str]:
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "recipes" / "config"
+"""The recipes' config folder of a source checkout (used outside a hydra context)."""
+
+
+@contextlib.contextmanager
+def _hydra_context():
+    """The running recipe's hydra, else ``CONFIG_DIR`` through ``initialize_config_dir``."""
+    from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    if not GlobalHydra.instance().is_initialized():
-        return []
-    return list(GlobalHydra.instance().config_loader().get_group_options("task"))
+    if GlobalHydra.instance().is_initialized():
+        yield GlobalHydra.instance().config_loader()
+        return
+    if not CONFIG_DIR.is_dir():
+        raise FileNotFoundError(f"no hydra context and no config folder {CONFIG_DIR}: pass task=")
+    with initialize_config_dir(str(CONFIG_DIR), version_base=None):
+        yield GlobalHydra.instance().config_loader()
 
 
-def _load_task(name: str) -> DictConfig:
+def _load_task(name: str) -> DictConfig | None:
+    """``task/<name>.yaml`` of the config search path (``None`` if there is none)."""
     from hydra import compose
 
-    return compose(config_name=f"task/{name}").task
+    with _hydra_context() as loader:
+        if name not in loader.get_group_options("task"):
+            return None
+        return compose(config_name=f"task/{name}").task
 
 
 def resolve_task(cfg: DictConfig, dataset: OfflineDataset, env_id: str | None) -> str | None:
     """Set ``cfg.task`` from the dataset when ``task=`` was not given; return the task's name.
 
-    An explicit ``task=`` must match the dataset's env family (a clear error otherwise). Needs
-    the hydra context of a recipe (or ``hydra.initialize_config_dir``) to read the group.
+    An explicit ``task=`` must match the dataset's env family (a clear error otherwise). The
+    group is read from the running recipe's config search path, else from :data:`CONFIG_DIR`.
     """
     if OmegaConf.select(cfg, "task") is not None:
         task_env = task_env_id(cfg)
@@ -107,7 +124,8 @@ def resolve_task(cfg: DictConfig, dataset: OfflineDataset, env_id: str | None) -
             )
         return str(cfg.task.name)
     name = task_name(env_id, dataset_quality(dataset))
-    if name is None or name not in _known_tasks():
+    task = None if name is None else _load_task(name)
+    if task is None:
         why = "its quality is unknown" if env_id else "its env id is unknown"
         algo = OmegaConf.select(cfg, "algo.name", default="the algo")
         log.warning(
@@ -120,6 +138,6 @@ def resolve_task(cfg: DictConfig, dataset: OfflineDataset, env_id: str | None) -
         )
         return None
     with open_dict(cfg):
-        cfg.task = _load_task(name)
+        cfg.task = task
     log.info("task %s (from the dataset's metadata)", name)
     return name
