@@ -22,7 +22,7 @@ from tqdm import tqdm
 from torchrl_maple.behavior.datasets import QUALITIES, collect_quality
 from torchrl_maple.behavior.manifest import SNAPSHOT_DIR
 from torchrl_maple.behavior.report import datasets_table
-from torchrl_maple.cli import recipe
+from torchrl_maple.cli import make_logger, recipe
 from torchrl_maple.data import env_family, normalized_score
 from torchrl_maple.io import atomic_write_json
 
@@ -57,6 +57,14 @@ def _collect(env_id: str, quality: str, cfg: DictConfig, path: Path, progress: b
     }
 
 
+def _log_results(logger, results: list[dict]) -> None:
+    """One logger step per dataset: behaviour return, normalized score and steps/s."""
+    for step, r in enumerate(results):
+        for key in ("return_mean", "normalized_score", "steps_per_s"):
+            if r[key] is not None:
+                logger.log_scalar(f"{r['env']}/{r['quality']}/{key}", float(r[key]), step=step)
+
+
 @recipe("collect")
 def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
@@ -87,6 +95,7 @@ def main(cfg: DictConfig) -> dict:
         "steps_per_s": round(total / elapsed, 1),
     }
     atomic_write_json(summary, out / "summary.json")
+    _log_results(make_logger(cfg.logger, str(out), "collect"), results)
     table = datasets_table(results)
     (out / "datasets.md").write_text(table)
     print(table)

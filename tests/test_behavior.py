@@ -257,6 +257,9 @@ def test_recipes_smoke(tmp_path, monkeypatch, capsys):
     assert len(list((out / "data").glob("pendulum-*-v5.hdf5"))) == 5
     table = (out / "collect" / "datasets.md").read_text().splitlines()
     assert len(table) == 2 + len(QUALITIES) and "| Pendulum-v1 | medium-replay | 300 |" in table[-1]
+    logs = out / "collect" / "logs"  # the logger group: one scalar file per dataset and metric
+    logged = {str(f.relative_to(logs)) for f in logs.rglob("*.csv")}
+    assert any(f.endswith("Pendulum-v1/medium/return_mean.csv") for f in logged), logged
     with pytest.raises(SystemExit):  # hydra reports the error and exits
         _run_recipe("collect", ["suite=atari", f"hydra.run.dir={out / 'bad'}"], monkeypatch)
     assert "suite='atari' is unknown" in capsys.readouterr().err

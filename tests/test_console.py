@@ -138,9 +138,9 @@ def test_a_missing_logger_fails_at_start_up_in_one_line(tmp_path, recipe):
 )
 def test_every_recipe_has_the_logger_group_or_none_at_all(recipe):
     cmd = [sys.executable, str(ROOT / "recipes" / f"{recipe}.py"), "--cfg", "job"]
-    if recipe not in ("collect", "evaluate"):
+    if recipe != "evaluate":
         cmd.append("logger=tensorboard")
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    if recipe not in ("collect", "evaluate"):
+    if recipe != "evaluate":
         assert "type: tensorboard" in proc.stdout

@@ -2,6 +2,7 @@
 #   python recipes/collect.py env=HalfCheetah-v5 quality=medium size=200000 out=FILE
 #   python recipes/collect.py suite=mujoco out_dir=DIR     (3 envs x 5 qualities)
 defaults:
+  - logger: csv               # each dataset's return, score and steps/s
   - override hydra/output: recipe
   - override hydra/help: recipe
   - _self_
