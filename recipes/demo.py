@@ -194,7 +194,23 @@ def main(argv=None) -> dict:
         "world_model": {k: v for k, v in report.items() if k != "history"},
     }
     atomic_write_json(result, out / "demo_summary.json")
+    atomic_write_json(demo_summary(summaries, behaviour_score, total, args), out / "summary.json")
     return result
+
+
+def demo_summary(summaries: dict, behaviour_score, seconds: float, args) -> dict:
+    """``summary.json``: the behaviour's normalized score, each algorithm's last and best
+    deployed normalized score, and the run's seconds (strict JSON: no NaN)."""
+    out = {"behavior_normalized_score": behaviour_score, "env": args.env}
+    for algo, s in summaries.items():
+        out[algo] = {
+            "last_normalized_score": s.get("last_normalized_score"),
+            "best_normalized_score": s.get("best_normalized_score"),
+            "last_return": s.get("last_return"),
+            "best_return": s.get("best_return"),
+        }
+    out.update(seconds=seconds, precision=args.precision, epochs=args.epochs, steps=args.steps)
+    return out
 
 
 if __name__ == "__main__":

@@ -21,6 +21,13 @@ DEVICES = [
 ]
 
 
+def _small_loss(device, precision):
+    small = {"hidden_size": 16, "context_dim": 4, "actor_hidden": (32, 32)}
+    bounds = {"action_low": -2.0, "action_high": 2.0}
+    loss = make_maple_loss(3, 1, critic_hidden=(32, 32), precision=precision, **small, **bounds)
+    return loss.to(device)
+
+
 def _on(td, device) -> bool:
     kind = torch.device(device).type
     return all(t.device.type == kind for t in td.values(True, True))
@@ -41,9 +48,7 @@ def test_world_model_rollout_and_update_stay_on_the_device(device, precision):
         precision=precision,
     )
     assert all(p.device.type == torch.device(device).type for p in model.parameters())
-    loss = make_maple_loss(3, 1, hidden_size=16, context_dim=4, actor_hidden=(32, 32),
-                           critic_hidden=(32, 32), action_low=-2.0, action_high=2.0,
-                           precision=precision).to(device)  # fmt: skip
+    loss = _small_loss(device, precision)
     env = make_model_env(
         model,
         data,
@@ -71,3 +76,33 @@ def test_world_model_rollout_and_update_stay_on_the_device(device, precision):
     assert _on(out, device) and all(torch.isfinite(v) for v in out.values())
     moved = [not torch.equal(a, p) for a, p in zip(before, loss.parameters())]
     assert sum(moved) > len(moved) // 2  # the update trained the networks on the device
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_trainer_epoch_keeps_data_states_and_pools_on_the_device(device):
+    from torchrl_maple.modules import GaussianEnsemble
+    from torchrl_maple.trainers import MapleConfig, MapleTrainer
+
+    data = collect_dataset("Pendulum-v1", 400, seed=0, progress=False)
+    model = GaussianEnsemble(3, 1, num_members=3, hidden=16, layers=2, stats=data.stats)
+    loss = _small_loss(device, "bf16")
+    env = make_model_env(
+        model.to(device),
+        data,
+        batch_size=50,
+        recurrent_states=loss.recurrent_states,
+        termination="none",
+        device=device,
+    )
+    cfg = MapleConfig(
+        horizon=4, rollout_batch_size=50, model_pool_size=200, batch_size=8,
+        steps_per_epoch=3, epochs=1,
+    )  # fmt: skip
+    trainer = MapleTrainer(data, env, loss, cfg, progress=False)
+    trainer.refresh_hidden_states()
+    trainer.rollout_round()
+    batch = trainer.sample_batch()
+    assert _on(batch, device) and _on(trainer.data, device)
+    assert all(h.device.type == torch.device(device).type for h in trainer.hidden.values())
+    summary = trainer.train()
+    assert summary["epochs"] == 1

@@ -150,20 +150,25 @@ class MapleTrainer(OfflineTrainer):
         if model_env is not None:
             _check_model_env(model_env, loss, cfg)
             model_env.set_seed(cfg.seed)
-        self.dataset, self.model_env, self.data = dataset, model_env, dataset.data
+        # everything on the loss's device: offline data, hidden states, replay storages
+        self.device = device = loss.sac.log_alpha.device
+        self.dataset, self.model_env, self.data = dataset, model_env, dataset.data.to(device)
         self.recurrent = loss.recurrent
         self.extractors = [loss.policy_context, loss.value_context] if self.recurrent else []
         self.hidden_keys = [e.hidden_key for e in self.extractors]
         self.hidden = {
-            e.hidden_key: torch.zeros(len(dataset), *e.hidden_shape) for e in self.extractors
+            e.hidden_key: torch.zeros(len(dataset), *e.hidden_shape, device=device)
+            for e in self.extractors
         }
         self.segment_len = cfg.horizon if self.recurrent else 1
         self.n_real = int(round(cfg.batch_size * cfg.real_ratio))
         self.n_model = cfg.batch_size - self.n_real
         self.offline_segments = make_segments(self.data, self.segment_len)
-        self.offline_buffer = make_segment_buffer(self.offline_segments, max(self.n_real, 1))
+        self.offline_buffer = make_segment_buffer(
+            self.offline_segments, max(self.n_real, 1), device=device
+        )
         pool = cfg.model_pool_size * (1 if self.recurrent else cfg.horizon)
-        self.model_pool = make_fifo_buffer(pool, max(self.n_model, 1))
+        self.model_pool = make_fifo_buffer(pool, max(self.n_model, 1), device=device)
         groups = [{"params": p, "name": k} for k, p in loss.parameter_groups().items()]
         frames = cfg.rollout_batch_size * cfg.horizon
         super().__init__(
