@@ -59,6 +59,7 @@ def main() -> None:
         reset_at_each_iter=True,
         exploration_type=ExplorationType.RANDOM,
         auto_register_policy_transforms=False,
+        track_traj_ids=False,
     )
     best = {"direct": (float("inf"),) * 2, "collector": (float("inf"),) * 2}
     with set_exploration_type(ExplorationType.RANDOM):

@@ -208,6 +208,7 @@ class MapleTrainer(OfflineTrainer):
             # never add InitTracker/primers: the env writes is_init=False itself, and an
             # InitTracker would reset the stored non-zero recurrent start states to zero
             auto_register_policy_transforms=False,
+            track_traj_ids=False,  # one segment per row: no trajectory ids to keep
         )
 
     # ------------------------------------------------------------------ data
