@@ -144,3 +144,22 @@ def test_every_recipe_has_the_logger_group_or_none_at_all(recipe):
     assert proc.returncode == 0, proc.stderr
     if recipe != "evaluate":
         assert "type: tensorboard" in proc.stdout
+
+
+def test_train_world_model_logs_to_tensorboard(tmp_path):
+    """`logger=tensorboard` in recipes/train_world_model.py (it used to fail: no such group)."""
+    pytest.importorskip("tensorboard")
+    cmd = [
+        sys.executable,
+        str(ROOT / "recipes" / "train_world_model.py"),
+        "dataset=smoke",
+        "dataset.generate_size=1200",
+        "world_model=smoke",
+        "world_model.max_epochs=1",
+        "logger=tensorboard",
+        "progress=false",
+        f"hydra.run.dir={tmp_path}",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert list((tmp_path / "logs").rglob("events.out.tfevents.*"))
