@@ -89,6 +89,7 @@ def run_table5(
                 algo=policy.spec.algo,
                 label=ALGO_LABELS.get(policy.spec.algo, policy.spec.algo),
                 dataset=policy.spec.extra.get("dataset"),
+                epoch=policy.spec.extra.get("epoch"),
                 family=family,
                 field=field,
                 factor=factor,
@@ -136,8 +137,11 @@ def table5_markdown(rows: list[dict]) -> str:
             lines.append("| " + " | ".join([TASK_NAMES[family], change, *ours, *map(str, paper)]))
     lines[2:] = [line + " |" for line in lines[2:]]
     lines.append(_average_row(labels, cells))
-    runs = sorted({(r["label"], r["run_dir"], str(r["dataset"])) for r in rows})
-    notes = [f"- ours {label}: `{run}`, trained on `{data}`" for label, run, data in runs]
+    runs = sorted({(r["label"], r["run_dir"], str(r["dataset"]), r.get("epoch")) for r in rows})
+    notes = [
+        f"- ours {label}: `{run}` (epoch {epoch}), trained on `{data}`"
+        for label, run, data, epoch in runs
+    ]
     return "\n".join(lines + ["", *notes]) + "\n"
 
 
