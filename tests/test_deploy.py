@@ -245,3 +245,29 @@ def test_bad_paths_and_shapes_fail_clearly(maple_run, pendulum_model, tmp_path):
     policy.act(np.zeros((2, 3)))
     with pytest.raises(ValueError, match="without reset"):
         policy.act(np.zeros((3, 3)))
+
+
+@pytest.mark.parametrize("kind", ["iql", "td3bc"])
+def test_baseline_checkpoints_load_act_and_export(kind, tmp_path):
+    from torchrl_maple.baselines.losses import make_baseline
+    from torchrl_maple.baselines.trainer import GroupedLoss
+    from torchrl_maple.checkpoint import save_checkpoint
+
+    torch.manual_seed(0)
+    baseline = make_baseline(kind, 3, 1, action_bounds=(-2.0, 2.0), obs_mean=torch.ones(3))
+    path = tmp_path / "checkpoints" / "checkpoint.pt"
+    save_checkpoint(path, kind, {"loss": GroupedLoss(baseline).state_dict(), "epoch": 3})
+    policy = load_policy(tmp_path, env_id="Pendulum-v1")
+    assert policy.spec.algo == kind and policy.extractor is None
+    obs = _episode_observations(policy, steps=20)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        expected = baseline.policy(TensorDict({K.OBSERVATION: torch.as_tensor(obs)}, [20]))
+    policy.reset()
+    acted = policy.act(obs)
+    np.testing.assert_allclose(acted, expected[K.ACTION].numpy(), atol=1e-6)
+    step = torch.jit.load(export_policy(policy, tmp_path / "p.pt"))
+    with torch.no_grad():
+        exported, _ = step(torch.as_tensor(obs), torch.zeros(20, 1), torch.zeros(20, 1, 0))
+    np.testing.assert_allclose(exported.numpy(), acted, atol=1e-5)
+    with pytest.raises(PolicyLoadError, match="does not fit"):
+        load_policy(tmp_path, env_id="HalfCheetah-v5")

@@ -1,5 +1,6 @@
 """Deployment of trained policies: load, act, evaluate, export (issue 13)."""
 
+import torchrl_maple.deploy.baselines  # noqa: F401  (registers the baselines' readers)
 from torchrl_maple.deploy.export import OneStepPolicy as OneStepPolicy
 from torchrl_maple.deploy.export import export_policy as export_policy
 from torchrl_maple.deploy.policy import DeployedPolicy as DeployedPolicy

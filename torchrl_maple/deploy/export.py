@@ -39,7 +39,11 @@ class OneStepPolicy(nn.Module):
     def __init__(self, policy: DeployedPolicy):
         super().__init__()
         spec = policy.spec
-        self.net = copy.deepcopy(policy.actor.module[0].module)  # MLP + bounded Gaussian head
+        actor = spec.extra.get("actor", "gaussian")
+        if actor == "deterministic":  # TensorDictSequential(net -> param, TanhModule)
+            self.net = copy.deepcopy(policy.actor[0].module)
+        else:  # ProbabilisticActor: the net giving (loc, scale) of the TanhNormal
+            self.net = copy.deepcopy(policy.actor.module[0].module)
         self.recurrent = policy.extractor is not None
         if self.recurrent:
             gru = policy.extractor.gru_module.gru
@@ -59,7 +63,8 @@ class OneStepPolicy(nn.Module):
             loc, _ = self.net(self.head(hidden), observation)
             hidden = hidden.unsqueeze(1)
         else:
-            loc, _ = self.net(observation)
+            out = self.net(observation)
+            loc = out[0] if isinstance(out, tuple) else out
         squashed = torch.tanh(loc).clamp(-1 + self.eps, 1 - self.eps)
         return squashed * self.scale + self.shift, hidden
 

@@ -177,6 +177,10 @@ class DeployedPolicy:
 
 def policy_from_checkpoint(ckpt: PolicyCheckpoint) -> DeployedPolicy:
     """Rebuild the networks of ``ckpt.spec`` and load the weights (clear error on mismatch)."""
+    if ckpt.actor is not None:  # the reader rebuilt its own (memoryless) actor
+        policy = DeployedPolicy(ckpt.actor, None, ckpt.spec)
+        policy.source, policy.run_dir = ckpt.path, ckpt.run_dir
+        return policy
     extractor, actor = build_policy_modules(ckpt.spec)
     _load(actor, ckpt.actor_state, "actor", ckpt)
     if extractor is not None:

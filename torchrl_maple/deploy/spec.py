@@ -65,6 +65,8 @@ class PolicyCheckpoint:
     extractor_state: dict | None
     path: str
     run_dir: str | None = None
+    actor: object = None
+    """A rebuilt actor with its weights loaded, for readers that build their own networks."""
 
 
 PolicyReader = Callable[[dict, str, "str | None"], PolicyCheckpoint]
@@ -179,7 +181,7 @@ def _env_id(state: dict, run_dir: str | None, env_id: str | None) -> str | None:
     return dataset_env_id(path) if path and os.path.isfile(path) else None
 
 
-def _env_bounds(env_id: str) -> tuple[int, int, list[float], list[float]]:
+def env_bounds(env_id: str) -> tuple[int, int, list[float], list[float]]:
     import gymnasium as gym
 
     from torchrl_maple.data import resolve_gym_id
@@ -191,6 +193,17 @@ def _env_bounds(env_id: str) -> tuple[int, int, list[float], list[float]]:
         return obs_dim, int(space.shape[0]), space.low.tolist(), space.high.tolist()
     finally:
         env.close()
+
+
+def resolve_env_id(state: dict, run_dir: str | None, env_id: str | None, path: str) -> str:
+    """The env a checkpoint was trained on, or a clear error asking for ``env_id``."""
+    env = _env_id(state, run_dir, env_id)
+    if env is None:
+        raise PolicyLoadError(
+            f"{path!r} does not say which env it was trained on (no run config, no summary.json); "
+            "pass env_id=... (a gymnasium id such as 'HalfCheetah-v5')"
+        )
+    return env
 
 
 def _maple_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckpoint:
@@ -207,13 +220,8 @@ def _maple_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckpoin
         raise PolicyLoadError(f"{path!r} holds no actor weights ({ACTOR_PREFIX}*)")
     run_dir = run_dir_of(path)
     algo_cfg = (state.get("run_config") or {}).get("algo") or {}
-    env = _env_id(state, run_dir, env_id)
-    if env is None:
-        raise PolicyLoadError(
-            f"{path!r} does not say which env it was trained on (no run config, no summary.json); "
-            "pass env_id=... (a gymnasium id such as 'HalfCheetah-v5')"
-        )
-    obs_dim, act_dim, low, high = _env_bounds(env)
+    env = resolve_env_id(state, run_dir, env_id, path)
+    obs_dim, act_dim, low, high = env_bounds(env)
     ctx = hidden = None
     if extractor_state is not None:
         hidden = int(extractor_state["gru_module.gru.weight_hh_l0"].shape[1])

@@ -41,6 +41,7 @@ PAPER_TABLE5: dict[tuple[str, str, float], tuple[float, ...]] = {
 """Paper Table 5 (normalized scores, D4RL medium-v2 data, >= 3 seeds), columns PAPER_COLUMNS."""
 
 ALGO_LABELS = {"maple": "MAPLE-20", "maple200": "MAPLE-200", "mopo": "MOPO", "cql": "CQL"}
+ALGO_LABELS.update(iql="IQL", td3bc="TD3+BC", bc="BC")
 TASK_NAMES = {"walker2d": "Walker2d-medium", "halfcheetah": "HalfCheetah-medium"}
 TASK_NAMES["hopper"] = "Hopper-medium"
 FIELD_NAMES = {"mass": "density", "gravity": "gravity", "friction": "friction"}
