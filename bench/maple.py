@@ -96,7 +96,7 @@ def time_steps(step, batch, steps: int) -> tuple[float, float]:
 def summed_loss(loss, batch) -> float:
     torch.manual_seed(1)
     out = loss(batch)
-    return float(out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"])
+    return float((out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).detach())
 
 
 def rollout_setup(starts: int, members: int):
