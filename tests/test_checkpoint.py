@@ -51,3 +51,11 @@ def test_legacy_world_model_files_still_load(tmp_path):
     loaded = load_world_model(tmp_path / "old.pt")
     for key, value in model.state_dict().items():
         assert torch.equal(loaded.state_dict()[key], value)
+
+
+def test_legacy_behavior_checkpoints_still_load(tmp_path):
+    old = {"env_id": "Hopper-v5", "step": 7, "loss": {}, "optimizers": {}, "buffer": None}
+    old["rng"] = {}
+    torch.save(old, tmp_path / "checkpoint.pt")
+    payload = load_checkpoint(tmp_path / "checkpoint.pt", "behavior_sac")
+    assert payload["kind"] == "behavior_sac" and payload["step"] == 7

@@ -27,6 +27,8 @@ LEGACY_FORMATS = {
     "torchrl_maple.world_model/1": "world_model",
 }
 """Formats written before the unified one, still read (their payload has the same keys)."""
+LEGACY_BEHAVIOR_KEYS = {"env_id", "step", "loss", "optimizers", "buffer", "rng"}
+"""A behaviour-SAC checkpoint written before the unified format had no ``format`` key."""
 
 
 class CheckpointError(ValueError):
@@ -58,7 +60,9 @@ def load_checkpoint(path: str | os.PathLike, kind: str | tuple[str, ...] | None 
     except Exception as err:  # noqa: BLE001 -- any unreadable file gets the same clear error
         raise CheckpointError(f"cannot read {path!r} as a torch checkpoint: {err}") from None
     fmt = payload.get("format") if isinstance(payload, dict) else None
-    if fmt in LEGACY_FORMATS:
+    if fmt is None and isinstance(payload, dict) and set(payload) >= LEGACY_BEHAVIOR_KEYS:
+        payload = {**payload, "format": FORMAT, "kind": "behavior_sac"}
+    elif fmt in LEGACY_FORMATS:
         payload = {**payload, "format": FORMAT, "kind": LEGACY_FORMATS[fmt]}
     elif fmt != FORMAT:
         raise CheckpointError(
