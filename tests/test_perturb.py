@@ -192,3 +192,23 @@ def test_names():
     assert parse_perturbation(None) == parse_perturbation("none") == parse_perturbation([]) == {}
     assert perturbation_name(["gravity:0.5", "friction:1.5"]) == "gravity0.5_friction1.5"
     assert perturbation_name(None) == "original"
+
+
+def test_the_evaluation_path_deploys_in_the_perturbed_env():
+    """The perturbed factory feeds the package's one evaluation path (and the hook's factory)."""
+    import torch
+
+    from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
+    from torchrl_maple.modules import make_actor
+
+    torch.manual_seed(0)
+    actor = make_actor(11, 3, context_dim=None, hidden=(8,))
+    returns = {}
+    for spec in (None, "friction:0.5"):
+        env = make_eval_env(perturbed_env_factory("Hopper-v5", spec)(), prev_action=False)
+        returns[spec] = evaluate(actor, env, 1, seed=0, max_steps=30, env_id="Hopper-v5")["return"]
+        env.close()
+    assert returns[None] != returns["friction:0.5"]
+    batched = gym_env_factory(register_perturbed_env("Hopper-v5", "friction:0.5"), num_envs=2)
+    out = evaluate(actor, make_eval_env(batched(), prev_action=False), 2, seed=0, max_steps=30)
+    assert out["returns"][0] == pytest.approx(returns["friction:0.5"], rel=1e-6)  # same seed
