@@ -301,3 +301,30 @@ def test_killed_run_resumes_from_its_last_checkpoint(pendulum, tmp_path):
 
 def _same(a: dict, b: dict) -> bool:
     return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_checkpoints_of_the_earlier_trainer_still_resume(pendulum, tmp_path):
+    # the earlier format: its own format string and one Adam per group ("optimizers")
+    trainer = _trainer(pendulum, epochs=1)
+    trainer.train()
+    state = trainer.checkpoint_state()
+    full = state.pop("optimizer")
+    per_group, offset = {}, 0
+    for group in full["param_groups"]:
+        n = len(group["params"])
+        per_group[group["name"]] = {
+            "state": {
+                i: full["state"][offset + i] for i in range(n) if offset + i in full["state"]
+            },
+            "param_groups": [{**group, "params": list(range(n))}],
+        }
+        offset += n
+    state.update(format="torchrl_maple.maple_checkpoint/1", optimizers=per_group)
+    torch.save(state, tmp_path / "old.pt")
+    other = _trainer(pendulum, seed=1)
+    load_trainer(other, str(tmp_path / "old.pt"))
+    assert _same(other.loss.state_dict(), trainer.loss.state_dict()) and other.epoch == 1
+    mine, ref = other.optimizer.state_dict(), trainer.optimizer.state_dict()
+    assert mine["state"].keys() == ref["state"].keys()
+    for key, value in ref["state"].items():
+        torch.testing.assert_close(mine["state"][key]["exp_avg"], value["exp_avg"])

@@ -253,7 +253,11 @@ class OfflineTrainer(Trainer):
             raise ValueError(
                 f"checkpoint {path!r} does not fit these networks (other dims or algo?): {err}"
             ) from None
-        self.optimizer.load_state_dict(state["optimizer"])
+        if "optimizer" in state:
+            self.optimizer.load_state_dict(state["optimizer"])
+        else:  # a checkpoint of the earlier trainer: one optimizer per parameter group
+            names = [group.get("name") for group in self.optimizer.param_groups]
+            self.optimizer.load_state_dict(merge_optimizer_states(state["optimizers"], names))
         self.epoch = int(state["epoch"])
         self.history = list(state["history"])
         self.phase_seconds.update(state["phase_seconds"])
@@ -287,6 +291,23 @@ class OfflineTrainer(Trainer):
         if self.output_dir is not None:
             atomic_write_json(summary, os.path.join(self.output_dir, "summary.json"), indent=2)
         return summary
+
+
+def merge_optimizer_states(states: dict, names: list) -> dict:
+    """One optimizer's ``state_dict`` from per-group ones (``{name: state_dict}``), in the order
+    of ``names``: what one Adam over param groups holds after the same steps."""
+    missing = [n for n in names if n not in states]
+    if missing:
+        raise ValueError(f"the checkpoint has no optimizer state for {missing}")
+    merged, groups, offset = {}, [], 0
+    for name in names:
+        sd = states[name]
+        for index, value in sd["state"].items():
+            merged[int(index) + offset] = value
+        for group in sd["param_groups"]:
+            groups.append({**group, "name": name, "params": [p + offset for p in group["params"]]})
+            offset += len(group["params"])
+    return {"state": merged, "param_groups": groups}
 
 
 def _postfix(metrics: dict) -> dict:
