@@ -30,6 +30,8 @@ from torchrl_maple.behavior.manifest import (
 )
 from torchrl_maple.behavior.report import plot_learning_curves
 from torchrl_maple.cli import make_logger, recipe
+from torchrl_maple.data import resolve_gym_id
+from torchrl_maple.errors import ConfigError, UnknownNameError
 from torchrl_maple.io import atomic_write_json
 
 
@@ -56,9 +58,17 @@ def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     run_dir = Path(cfg.run_dir) if cfg.run_dir is not None else out / "run"
+    if resolve_gym_id(str(cfg.env)) != cfg.env:
+        fix = f"env={resolve_gym_id(cfg.env)}"
+        raise UnknownNameError("env", cfg.env, "not a gymnasium id", fix)
     target = _medium_target(cfg)
     if cfg.publish and target is None:
-        raise ValueError(f"publish=true needs a medium target for {cfg.env}: set medium_target=")
+        raise ConfigError(
+            "medium_target",
+            None,
+            f"publish=true needs a medium target for {cfg.env}",
+            "set medium_target=<return>",
+        )
     sac = SACConfig(
         **OmegaConf.to_container(cfg.sac, resolve=True),
         seed=int(cfg.seed),

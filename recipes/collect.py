@@ -19,11 +19,12 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from torchrl_maple.behavior.datasets import QUALITIES, collect_quality
+from torchrl_maple.behavior.datasets import QUALITIES, check_collect_request, collect_quality
 from torchrl_maple.behavior.manifest import SNAPSHOT_DIR
 from torchrl_maple.behavior.report import datasets_table
 from torchrl_maple.cli import make_logger, recipe
 from torchrl_maple.data import env_family, normalized_score
+from torchrl_maple.errors import ConfigError, UnknownNameError
 from torchrl_maple.io import atomic_write_json
 
 
@@ -65,27 +66,46 @@ def _log_results(logger, results: list[dict]) -> None:
                 logger.log_scalar(f"{r['env']}/{r['quality']}/{key}", float(r[key]), step=step)
 
 
+def plan_jobs(cfg: DictConfig, out: Path) -> list[tuple[str, str, Path]]:
+    """``(env, quality, file)`` of every dataset to collect, each checked before any is
+    collected: a known env with snapshots, a known quality, a large enough size, and a file
+    that does not exist yet (``overwrite=true`` replaces it)."""
+    if cfg.suite not in (None, "mujoco"):
+        raise UnknownNameError("suite", cfg.suite, "unknown", "use suite=mujoco or leave it null")
+    root = Path(cfg.snapshot_root) if cfg.snapshot_root is not None else SNAPSHOT_DIR
+    if cfg.suite == "mujoco":
+        folder = Path(cfg.out_dir) if cfg.out_dir is not None else out / "datasets"
+        jobs = [(e, q, folder / dataset_name(e, q)) for e in cfg.suite_envs for q in QUALITIES]
+    else:
+        path = Path(cfg.out) if cfg.out is not None else out / dataset_name(cfg.env, cfg.quality)
+        jobs = [(cfg.env, cfg.quality, path)]
+    for env_id, quality, path in jobs:
+        check_collect_request(str(env_id), str(quality), cfg.size, root)
+        if path.exists() and not cfg.overwrite:
+            raise ConfigError(
+                "out" if cfg.suite is None else "out_dir",
+                str(path),
+                "the file exists and collecting would overwrite it",
+                "choose another name, or pass overwrite=true to replace it",
+            )
+    return jobs
+
+
 @recipe("collect")
 def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
-    if cfg.suite not in (None, "mujoco"):
-        raise ValueError(f"suite={cfg.suite!r} is unknown; use suite=mujoco or leave it null")
-    if cfg.suite is None and cfg.quality not in QUALITIES:
-        raise ValueError(f"quality={cfg.quality!r} is unknown; choose one of {QUALITIES}")
+    jobs = plan_jobs(cfg, out)
     t0 = time.perf_counter()
     if cfg.suite == "mujoco":
-        folder = Path(cfg.out_dir) if cfg.out_dir is not None else out / "datasets"
-        jobs = [(e, q) for e in cfg.suite_envs for q in QUALITIES]
         results = []
         bar = tqdm(jobs, desc="suite mujoco", unit="dataset")
-        for env_id, quality in bar:
+        for env_id, quality, path in bar:
             bar.set_postfix_str(f"{env_id} {quality}")
-            path = folder / dataset_name(env_id, quality)
             results.append(_collect(env_id, quality, cfg, path, progress=False))
     else:
-        path = Path(cfg.out) if cfg.out is not None else out / dataset_name(cfg.env, cfg.quality)
-        results = [_collect(cfg.env, cfg.quality, cfg, path, progress=True)]
+        env_id, quality, path = jobs[0]
+        results = [_collect(env_id, quality, cfg, path, progress=True)]
     elapsed = time.perf_counter() - t0
     total = sum(r["size"] for r in results)
     summary = {

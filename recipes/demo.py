@@ -29,6 +29,7 @@ from torchrl_maple.cli import (
     make_trainer,
     make_world_model,
     task_name,
+    user_errors,
 )
 from torchrl_maple.console import tqdm_logging
 from torchrl_maple.data import collect_dataset, read_d4rl
@@ -139,6 +140,7 @@ def plot(summaries: dict, behaviour_score: float | None, path: Path, env_id: str
     plt.close(fig)
 
 
+@user_errors
 def main(argv=None) -> dict:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)

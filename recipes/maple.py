@@ -37,6 +37,33 @@ from torchrl_maple.cli import (
     resolve_task,
 )
 from torchrl_maple.io import atomic_write_json
+from torchrl_maple.validation import (
+    check_dataset_env,
+    check_maple_config,
+    check_resume_dir,
+    check_world_model_file,
+)
+
+
+def validate_run(cfg: DictConfig) -> None:
+    """Everything that needs no dataset, before any collection or training: the whole config
+    and a world model to load (readable, checksum)."""
+    check_maple_config(OmegaConf.to_container(cfg, resolve=True))
+    if cfg.world_model.get("path"):
+        check_world_model_file(cfg.world_model.path)
+
+
+def validate_data(cfg: DictConfig, dataset, env_id: str, out: Path) -> None:
+    """Once the dataset is read and the task resolved, before any training: the dataset against
+    the env and the config (termination rule, size, world model dims) and, on resume, the
+    checkpoint (checksum) and its config against this one."""
+    check_dataset_env(dataset, env_id, allow_env_mismatch=bool(cfg.get("allow_env_mismatch")))
+    run_config = OmegaConf.to_container(cfg, resolve=True)
+    check_maple_config(run_config, env_id=env_id, n_transitions=len(dataset))
+    if cfg.world_model.get("path"):
+        check_world_model_file(cfg.world_model.path, dataset)
+    if cfg.get("resume"):
+        check_resume_dir(cfg.get("checkpoint_dir") or out / "checkpoints", run_config)
 
 
 def apply_budget(cfg: DictConfig, overrides: list[str] = ()) -> DictConfig:
@@ -69,15 +96,18 @@ def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     t0 = time.perf_counter()
+    validate_run(cfg)
     dataset = make_dataset(cfg.dataset, out)
     env_id = resolve_env_id(cfg, dataset)
     task = resolve_task(cfg, dataset, env_id)
+    validate_data(cfg, dataset, env_id, out)
     logger = make_logger(cfg.logger, str(out), cfg.algo.name)
-    world_model_file = out / "world_model.pt"
-    if not cfg.world_model.get("path") and cfg.get("resume") and world_model_file.exists():
-        cfg.world_model.path = str(world_model_file)  # a resumed run reuses its own model
+    wm_cfg = cfg.world_model.copy()
+    own_model = out / "world_model.pt"
+    if not wm_cfg.get("path") and cfg.get("resume") and own_model.exists():
+        wm_cfg.path = str(own_model)  # a resumed run reuses its own model (checksum checked)
     model, report = make_world_model(
-        cfg.world_model,
+        wm_cfg,
         dataset,
         out,
         seed=int(cfg.seed),
@@ -88,6 +118,7 @@ def main(cfg: DictConfig) -> dict:
     world_model_seconds = time.perf_counter() - t0
     trainer = make_trainer(cfg, dataset, model, env_id, str(out), logger=logger)
     summary = trainer.train()
+    report_keys = ("holdout_mse_elites", "normalized_mse", "epochs", "seconds", "path")
     summary.update(
         algo=cfg.algo.name,
         env_id=env_id,
@@ -96,10 +127,7 @@ def main(cfg: DictConfig) -> dict:
         penalty_coef=float(cfg.algo.penalty_coef),
         dataset=str(dataset.path),
         behavior_return=dataset.stats.return_mean,
-        world_model={
-            k: report[k] for k in ("holdout_mse_elites", "epochs", "seconds", "path") if k in report
-        }
-        or {"path": cfg.world_model.path},
+        world_model={k: report[k] for k in report_keys if k in report},
     )
     summary["seconds"]["world_model"] = world_model_seconds
     summary["seconds"]["total"] = time.perf_counter() - t0

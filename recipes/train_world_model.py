@@ -5,7 +5,7 @@ Writes ``world_model.pt`` (weights, normaliser, elites, config, dataset fingerpr
 run directory.
 
     python recipes/train_world_model.py dataset.path=data/halfcheetah.hdf5
-    python recipes/train_world_model.py dataset.path=/tmp/hc.hdf5 \
+    python recipes/train_world_model.py dataset.path=/tmp/hc.hdf5 dataset.generate=true \
         dataset.generate_env=HalfCheetah-v5 world_model=mopo
     python recipes/train_world_model.py dataset=smoke world_model=smoke   # < 1 min
 
@@ -19,17 +19,28 @@ from pathlib import Path
 
 import torch
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.cli import make_dataset, make_logger, make_world_model, recipe
 from torchrl_maple.io import atomic_write_json
+from torchrl_maple.validation import (
+    check_dataset_size,
+    check_world_model_config,
+    check_world_model_file,
+)
 
 
 @recipe("train_world_model")
 def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
+    wm_cfg = OmegaConf.to_container(cfg.world_model, resolve=True)
+    check_world_model_config(wm_cfg)  # everything is checked before any collection or training
+    if wm_cfg.get("path"):
+        check_world_model_file(wm_cfg["path"])
     dataset = make_dataset(cfg.dataset, out)
+    if not wm_cfg.get("path"):
+        check_dataset_size(len(dataset), holdout_size=wm_cfg["holdout_size"], path=dataset.path)
     logger = make_logger(cfg.logger, str(out), "world_model")
     model, report = make_world_model(
         cfg.world_model,

@@ -29,6 +29,7 @@ from torchrl_maple.behavior.manifest import (
 from torchrl_maple.behavior.report import main as report_main
 from torchrl_maple.behavior.report import plot_learning_curves
 from torchrl_maple.data import collect_dataset, env_dims, read_d4rl
+from torchrl_maple.io import load_torch_file
 
 PENDULUM = SACConfig(
     total_steps=4000,
@@ -50,7 +51,7 @@ def pendulum_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("pendulum_run")
     first = SACTrainer("Pendulum-v1", PENDULUM, run_dir, progress=False).train(stop_at=2000)
     resumed = SACTrainer("Pendulum-v1", PENDULUM, run_dir, progress=False)
-    saved = torch.load(run_dir / "checkpoint.pt", weights_only=False)
+    saved = load_torch_file(run_dir / "checkpoint.pt")
     assert resumed.load_checkpoint()
     loaded = resumed.agent["loss"].state_dict()
     assert all(torch.equal(loaded[k], v) for k, v in saved["loss"].items())
@@ -208,6 +209,7 @@ def test_missing_env_in_manifest_is_a_clear_error(tmp_path):
 def _run_recipe(name: str, overrides: list[str], monkeypatch) -> None:
     """Run ``recipes/<name>.py`` in this process (hydra reads ``sys.argv``)."""
     import importlib.util
+    import inspect
     import sys
     from pathlib import Path
 
@@ -215,7 +217,7 @@ def _run_recipe(name: str, overrides: list[str], monkeypatch) -> None:
     spec = importlib.util.spec_from_file_location(f"recipe_{name}", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    module.main.__wrapped__.__module__ = "__main__"  # hydra then finds config/ by the file
+    inspect.unwrap(module.main).__module__ = "__main__"  # hydra then finds config/ by the file
     monkeypatch.setattr(sys, "argv", [str(path), *overrides])
     module.main()
 
@@ -260,9 +262,10 @@ def test_recipes_smoke(tmp_path, monkeypatch, capsys):
     logs = out / "collect" / "logs"  # the logger group: one scalar file per dataset and metric
     logged = {str(f.relative_to(logs)) for f in logs.rglob("*.csv")}
     assert any(f.endswith("Pendulum-v1/medium/return_mean.csv") for f in logged), logged
-    with pytest.raises(SystemExit):  # hydra reports the error and exits
+    with pytest.raises(SystemExit) as exit_:  # one line naming the setting, status 2
         _run_recipe("collect", ["suite=atari", f"hydra.run.dir={out / 'bad'}"], monkeypatch)
-    assert "suite='atari' is unknown" in capsys.readouterr().err
+    assert exit_.value.code == 2
+    assert "suite='atari': unknown" in capsys.readouterr().err
 
 
 def _captured_figure(monkeypatch):

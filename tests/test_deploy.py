@@ -19,6 +19,7 @@ from torchrl_maple import keys as K
 from torchrl_maple.data import collect_dataset
 from torchrl_maple.deploy import PolicyLoadError
 from torchrl_maple.envs import make_model_env
+from torchrl_maple.io import load_torch_file
 from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import Checkpointing, MapleConfig, MapleTrainer
 from torchrl_maple.trainers.world_model import train_world_model
@@ -230,7 +231,7 @@ def test_bad_paths_and_shapes_fail_clearly(maple_run, pendulum_model, tmp_path):
         load_policy(ckpt)
     with pytest.raises(PolicyLoadError, match="does not fit"):
         load_policy(ckpt, env_id="HalfCheetah-v5")  # 17-dim observations, 6-dim actions
-    state = torch.load(ckpt, weights_only=False)
+    state = load_torch_file(ckpt)
     state["run_config"] = {
         "env_id": "Pendulum-v1",
         "algo": {"name": "maple", "context": True, "hidden_size": 32, "context_dim": 4,

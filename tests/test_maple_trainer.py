@@ -280,7 +280,6 @@ def test_killed_run_resumes_from_its_last_checkpoint(pendulum, tmp_path):
     second = _trainer(
         pendulum,
         epochs=4,
-        seed=7,
         output_dir=str(tmp_path),
         hooks=[
             Checkpointing(ckpt, every=1, resume=True),

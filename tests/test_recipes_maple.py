@@ -123,6 +123,12 @@ def test_resume_continues_a_run(halfcheetah_5k, tmp_path):
     assert summary["epochs"] == 2  # the command line wins over the experiment
     assert [c["epoch"] for c in summary["curve"]] == [1, 2]
     assert summary["world_model"]["path"].endswith("world_model.pt")  # reused, not retrained
+    assert (
+        summary["world_model"]["holdout_mse_elites"] == first["world_model"]["holdout_mse_elites"]
+    )
+    proc = _run(*common, "trainer.epochs=3", "resume=true", "trainer.lr=1e-3", check=False)
+    assert proc.returncode == 2 and "trainer.lr: 0.0003 -> 0.001" in proc.stderr, proc.stderr
+    assert json.loads((tmp_path / "summary.json").read_text())["epochs"] == 2  # untouched
 
 
 def test_help_lists_only_this_recipes_groups():
@@ -146,14 +152,14 @@ def test_bad_inputs_fail_clearly(halfcheetah_5k, tmp_path):
         f"hydra.run.dir={tmp_path}",
         check=False,
     )
-    assert proc.returncode != 0 and "missing.hdf5" in proc.stderr
+    assert proc.returncode == 2 and "missing.hdf5: file not found" in proc.stderr
     proc = _run("+experiment=nope", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "experiment" in proc.stderr and "nope" in proc.stderr
     path, _ = halfcheetah_5k
     proc = _run(
         f"dataset.path={path}", "task=hopper-medium", f"hydra.run.dir={tmp_path}", check=False
     )
-    assert proc.returncode != 0 and "task=halfcheetah-medium" in proc.stderr
+    assert proc.returncode == 2 and "task=halfcheetah-medium" in proc.stderr
 
 
 def test_the_recipes_import_no_other_recipe():

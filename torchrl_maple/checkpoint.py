@@ -9,7 +9,9 @@ where ``state`` is what the trainer needs to resume or rebuild (its networks' ``
 optimizers, counters, RNG states, config). It is written atomically (a temporary file in the
 same folder, then ``os.replace``, :mod:`torchrl_maple.io`): a run killed while writing keeps its
 previous checkpoint. :func:`save_checkpoint` and :func:`load_checkpoint` are the only writer and
-reader, so that checks (checksums, config comparison on resume) can wrap them in one place.
+reader: every file carries the SHA-256 of its contents (:func:`torchrl_maple.io.atomic_torch_save`),
+checked on load, and a file that is missing, empty, truncated, text, bit-flipped or of another
+kind raises one :class:`~torchrl_maple.errors.CheckpointError` naming it.
 """
 
 from __future__ import annotations
@@ -17,9 +19,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import torch
-
-from torchrl_maple.io import atomic_torch_save
+from torchrl_maple.errors import CheckpointError
+from torchrl_maple.io import atomic_torch_save, load_torch_file
 
 FORMAT = "torchrl_maple.checkpoint/1"
 LEGACY_FORMATS = {
@@ -31,8 +32,8 @@ LEGACY_BEHAVIOR_KEYS = {"env_id", "step", "loss", "optimizers", "buffer", "rng"}
 """A behaviour-SAC checkpoint written before the unified format had no ``format`` key."""
 
 
-class CheckpointError(ValueError):
-    """A file that is not a checkpoint of the expected kind (names the file and the fix)."""
+__all__ = ["FORMAT", "CheckpointError", "load_checkpoint", "save_checkpoint"]
+_FIX = "pass a file written by a torchrl_maple trainer, or start without resume"
 
 
 def save_checkpoint(path: str | os.PathLike, kind: str, state: dict) -> Path:
@@ -50,15 +51,8 @@ def load_checkpoint(path: str | os.PathLike, kind: str | tuple[str, ...] | None 
     """Read a checkpoint written by :func:`save_checkpoint` (or a legacy one); returns the
     payload. ``kind``: the kind(s) expected, else :class:`CheckpointError`."""
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(
-            f"checkpoint {path!r} not found; pass a file written by a torchrl_maple trainer, "
-            "or start without resume"
-        )
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # noqa: BLE001 -- any unreadable file gets the same clear error
-        raise CheckpointError(f"cannot read {path!r} as a torch checkpoint: {err}") from None
+    what = f"{' or '.join(kind) if isinstance(kind, tuple) else kind or 'torchrl_maple'} checkpoint"
+    payload = load_torch_file(path, what=what, fix=_FIX)
     fmt = payload.get("format") if isinstance(payload, dict) else None
     if fmt is None and isinstance(payload, dict) and set(payload) >= LEGACY_BEHAVIOR_KEYS:
         payload = {**payload, "format": FORMAT, "kind": "behavior_sac"}
@@ -66,12 +60,13 @@ def load_checkpoint(path: str | os.PathLike, kind: str | tuple[str, ...] | None 
         payload = {**payload, "format": FORMAT, "kind": LEGACY_FORMATS[fmt]}
     elif fmt != FORMAT:
         raise CheckpointError(
-            f"{path!r} is not a torchrl_maple checkpoint (format {fmt!r}, expected {FORMAT!r})"
+            path, f"not a torchrl_maple checkpoint (format {fmt!r}, expected {FORMAT!r})", _FIX
         )
     kinds = (kind,) if isinstance(kind, str) else kind
     if kinds is not None and payload.get("kind") not in kinds:
         raise CheckpointError(
-            f"{path!r} is a {payload.get('kind')!r} checkpoint, not {' or '.join(kinds)}; "
-            "pass the file this trainer wrote"
+            path,
+            f"a {payload.get('kind')!r} checkpoint, not {' or '.join(kinds)}",
+            "pass the file this trainer wrote",
         )
     return payload

@@ -11,6 +11,7 @@ quality: medium              # random | medium | expert | medium-expert | medium
 size: 200000                 # transitions per dataset
 seed: 0
 out: null                    # output file; null: <hydra run dir>/<family>-<quality>-v5.hdf5
+overwrite: false             # true: replace an existing output file (else it is an error)
 suite: null                  # mujoco: every quality of Hopper-v5, HalfCheetah-v5, Walker2d-v5
 suite_envs: [Hopper-v5, HalfCheetah-v5, Walker2d-v5]
 out_dir: null                # folder for suite=mujoco; null: <hydra run dir>/datasets

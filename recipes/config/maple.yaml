@@ -13,6 +13,7 @@ defaults:
   - override hydra/help: recipe
   - _self_
 env_id: null            # null: the dataset's metadata (env_id), else dataset.env_id, else the task's
+allow_env_mismatch: false  # true: use env_id even when the dataset's metadata names another env
 seed: 0
 device: cpu
 precision: bf16         # bf16 | fp32: mixed precision of ensemble training, rollouts, SAC updates

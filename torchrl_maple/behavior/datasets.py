@@ -19,7 +19,9 @@ from torchrl_maple import keys as K
 from torchrl_maple.behavior.manifest import SNAPSHOT_DIR, load_manifest, snapshot_file
 from torchrl_maple.behavior.policy import SnapshotPolicy
 from torchrl_maple.data import OfflineDataset, collect_dataset, write_d4rl
-from torchrl_maple.data.gym_utils import package_versions
+from torchrl_maple.data.gym_utils import package_versions, resolve_gym_id
+from torchrl_maple.errors import CheckpointError, ConfigError, UnknownNameError
+from torchrl_maple.io import file_sha256
 
 QUALITIES = ("random", "medium", "expert", "medium-expert", "medium-replay")
 
@@ -46,6 +48,45 @@ def concat_datasets(parts: list[TensorDict]) -> TensorDict:
     return torch.cat(shifted, 0)
 
 
+def check_collect_request(env_id: str, quality: str, size: int, root=SNAPSHOT_DIR) -> None:
+    """Before collecting: ``env_id`` is a gymnasium id with shipped snapshots in ``root``,
+    ``quality`` is known and ``size`` gives every part of the dataset at least one transition.
+
+    Raises:
+        UnknownNameError: an unknown env or quality, or an env without snapshots.
+        ConfigError: a ``size`` too small for ``quality``.
+    """
+    if quality not in QUALITIES:
+        raise UnknownNameError(
+            "quality", quality, f"unknown quality; choose one of {list(QUALITIES)}"
+        )
+    if resolve_gym_id(env_id) != env_id:
+        raise UnknownNameError("env", env_id, "not a gymnasium id", f"env={resolve_gym_id(env_id)}")
+    manifest = load_manifest(root)
+    if env_id not in manifest:
+        raise UnknownNameError(
+            "env",
+            env_id,
+            f"no behaviour snapshots for it in {root} (have: {sorted(manifest)}); every quality, "
+            "random included, runs a snapshot",
+            f"train them with recipes/behavior.py env={env_id} publish=true (or pass "
+            "snapshot_root=DIR); for uniform-random actions use collect_dataset",
+        )
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
+        raise ConfigError("size", size, "must be an integer")
+    parts = _plan(env_id, quality, max(int(size), 1), root)
+    if size < len(parts):
+        raise ConfigError(
+            "size",
+            size,
+            f"quality {quality} collects {len(parts)} parts ({', '.join(n for n, _ in parts)}) "
+            f"and needs at least {len(parts)} transitions",
+            f"set size >= {len(parts)}",
+        )
+    for name, _ in parts:
+        snapshot_file(env_id, name, root)
+
+
 def _plan(env_id: str, quality: str, size: int, root) -> list[tuple[str, int]]:
     """(snapshot name, number of transitions) for each part of a dataset of ``quality``."""
     if quality in ("random", "medium", "expert"):
@@ -57,6 +98,10 @@ def _plan(env_id: str, quality: str, size: int, root) -> list[tuple[str, int]]:
             (n for n in load_manifest(root)[env_id]["snapshots"] if n.startswith("replay_")),
             key=lambda n: int(n.split("_")[1]),
         )
+        if not names:
+            raise UnknownNameError(
+                "quality", quality, f"{env_id} has no replay snapshots in {root}"
+            )
         sizes = [size // len(names) + (i < size % len(names)) for i in range(len(names))]
         return list(zip(names, sizes))
     raise ValueError(f"unknown quality {quality!r}; choose one of {QUALITIES}")
@@ -78,13 +123,14 @@ def collect_quality(
     the finished episodes), the snapshots used (with their manifest entries), the seed, the
     collection speed (``steps_per_s``) and the package versions.
     """
-    if int(size) < 1:
-        raise ValueError(f"size must be >= 1, got {size}")
+    check_collect_request(env_id, quality, size, root)
     plan = _plan(env_id, quality, int(size), root)
     manifest = load_manifest(root)[env_id]
     parts, returns, t0 = [], [], time.perf_counter()
     for i, (name, n) in enumerate(plan):
-        policy = SnapshotPolicy(snapshot_file(env_id, name, root), seed=seed + 1_000 * i)
+        path_i = snapshot_file(env_id, name, root)
+        _check_snapshot_sha(path_i, manifest["snapshots"][name])
+        policy = SnapshotPolicy(path_i, seed=seed + 1_000 * i)
         ds = collect_dataset(
             env_id, n, seed=seed + 1_000 * i, policy=policy, behavior=name, progress=progress
         )
@@ -113,6 +159,17 @@ def collect_quality(
         write_d4rl(path, data, metadata)
         dataset.path = str(path)
     return dataset
+
+
+def _check_snapshot_sha(path, entry: dict) -> None:
+    """A shipped snapshot must match the SHA-256 its manifest recorded."""
+    want = entry.get("sha256")
+    if want is not None and file_sha256(path) != want:
+        raise CheckpointError(
+            path,
+            "behaviour snapshot's SHA-256 differs from its manifest (corrupted or replaced)",
+            "restore it (git checkout) or publish the run again",
+        )
 
 
 def _episode_returns(data: TensorDict) -> list[float]:

@@ -18,6 +18,7 @@ import os
 import shutil
 from pathlib import Path
 
+from torchrl_maple.errors import UnknownNameError
 from torchrl_maple.io import atomic_write_json
 
 SNAPSHOT_DIR = Path(__file__).resolve().parent / "snapshots"
@@ -154,11 +155,15 @@ def snapshot_file(env_id: str, name: str, root: str | os.PathLike = SNAPSHOT_DIR
     """Path of the shipped snapshot ``name`` (``random``, ``medium``, ``expert``, ``replay_k``)."""
     manifest = load_manifest(root)
     if env_id not in manifest:
-        raise KeyError(
-            f"no behaviour snapshots for {env_id} in {Path(root) / MANIFEST_NAME} "
-            f"(have: {sorted(manifest)}); train them with recipes/behavior.py"
+        raise UnknownNameError(
+            "env",
+            env_id,
+            f"no behaviour snapshots in {Path(root) / MANIFEST_NAME} (have: {sorted(manifest)})",
+            f"train them with recipes/behavior.py env={env_id} publish=true",
         )
     snaps = manifest[env_id]["snapshots"]
     if name not in snaps:
-        raise KeyError(f"{env_id} has no snapshot {name!r} (have: {sorted(snaps)})")
+        raise UnknownNameError(
+            "snapshot", name, f"{env_id} has no such snapshot (have: {sorted(snaps)})"
+        )
     return Path(root) / snaps[name]["file"]

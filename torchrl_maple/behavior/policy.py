@@ -15,7 +15,8 @@ import numpy as np
 import torch
 
 from torchrl_maple.behavior.agent import make_actor_net
-from torchrl_maple.io import atomic_torch_save
+from torchrl_maple.errors import CheckpointError
+from torchrl_maple.io import atomic_torch_save, load_torch_file
 
 SNAPSHOT_FORMAT = 1
 
@@ -70,9 +71,12 @@ class SnapshotPolicy:
                 f"behaviour snapshot {path} does not exist; train one with "
                 "recipes/behavior.py or use a shipped one (see manifest.json)"
             )
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-        if payload.get("format") != SNAPSHOT_FORMAT:
-            raise ValueError(f"{path} is not a behaviour snapshot of format {SNAPSHOT_FORMAT}")
+        fix = "train one with recipes/behavior.py or use a shipped one (see manifest.json)"
+        payload = load_torch_file(path, what="behaviour snapshot", fix=fix, weights_only=True)
+        if not isinstance(payload, dict) or payload.get("format") != SNAPSHOT_FORMAT:
+            raise CheckpointError(
+                path, f"not a behaviour snapshot of format {SNAPSHOT_FORMAT}", fix
+            )
         self.path, self.info = str(path), payload["info"]
         self.obs_dim, self.act_dim = payload["obs_dim"], payload["act_dim"]
         self.net = make_actor_net(self.obs_dim, self.act_dim, payload["hidden"])

@@ -28,8 +28,10 @@ from torchrl_maple.behavior.agent import make_sac, sac_update
 from torchrl_maple.behavior.manifest import EVALS
 from torchrl_maple.behavior.policy import save_snapshot, squashed_action
 from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
+from torchrl_maple.errors import CheckpointError
 from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
 from torchrl_maple.io import atomic_write_json
+from torchrl_maple.validation import check_resume_config
 
 log = logging.getLogger(__name__)
 CHECKPOINT = "checkpoint.pt"
@@ -255,10 +257,17 @@ class SACTrainer:
             return False
         state = load_checkpoint(path, KIND)
         if state["env_id"] != self.env_id:
-            raise ValueError(
-                f"checkpoint {path} is for {state['env_id']}, not {self.env_id}; "
-                "use another run_dir"
+            raise CheckpointError(
+                path, f"is for {state['env_id']}, not {self.env_id}", "use another run_dir"
             )
+        check_resume_config(  # strict: only a larger total_steps may change
+            state["config"],
+            dataclasses.asdict(self.cfg),
+            checkpoint_epoch=int(state["step"]),
+            epochs_key="total_steps",
+            safe=(),
+            path=path,
+        )
         self.agent["loss"].load_state_dict(state["loss"])
         for k, opt in self.agent["optimizers"].items():
             opt.load_state_dict(state["optimizers"][k])

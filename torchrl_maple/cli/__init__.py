@@ -6,6 +6,7 @@ factories here instead of importing each other through ``sys.path``.
 """
 
 from torchrl_maple.cli.app import recipe, recipe_groups
+from torchrl_maple.cli.errors import user_errors
 from torchrl_maple.cli.factories import (
     make_dataset,
     make_env,
@@ -20,6 +21,7 @@ from torchrl_maple.cli.tasks import dataset_quality, resolve_task, task_name
 __all__ = [
     "recipe",
     "recipe_groups",
+    "user_errors",
     "make_dataset",
     "make_loss",
     "make_env",

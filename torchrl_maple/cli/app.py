@@ -10,8 +10,10 @@ Every recipe has the same output layout (``recipes/config/hydra/output/recipe.ya
         ...                                       the recipe's own files (world_model.pt, ...)
 
 The wrapper checks the chosen logger's optional package before anything else runs (one line
-naming the extra to install), routes log lines through ``tqdm.write`` so that they never break
-a progress bar, and gives ``--help`` a list of the recipe's own config groups only.
+naming the extra to install), reports a user's mistake (a ``MapleError``) as one line with exit
+status 2 and no traceback (:func:`~torchrl_maple.cli.errors.user_errors`), routes log lines
+through ``tqdm.write`` so that they never break a progress bar, and gives ``--help`` a list of
+the recipe's own config groups only.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_maple.cli.errors import user_errors
 from torchrl_maple.cli.loggers import MissingExtraError, require_logger
 from torchrl_maple.console import tqdm_logging
 
@@ -80,7 +83,7 @@ def recipe(
             except MissingExtraError as err:
                 sys.exit(f"error: {err}")
             with tqdm_logging():
-                return fn(cfg)
+                return user_errors(fn)(cfg)
 
         _EXTRA_GROUPS[:] = list(extra_groups)
         return hydra.main(version_base=None, config_path=config_dir, config_name=config_name)(run)

@@ -16,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_maple.cli.tasks import task_env_id
 from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl, resolve_gym_id
 from torchrl_maple.envs import env_action_bounds, make_model_env
+from torchrl_maple.errors import ConfigError
 from torchrl_maple.evaluation import gym_env_factory
 from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss
 from torchrl_maple.precision import DEFAULT_PRECISION
@@ -28,6 +29,7 @@ from torchrl_maple.trainers import (
     MapleTrainer,
 )
 from torchrl_maple.trainers.world_model import load_world_model, save_world_model, train_world_model
+from torchrl_maple.validation import dataset_plan
 
 __all__ = [
     "make_dataset",
@@ -41,16 +43,18 @@ log = logging.getLogger(__name__)
 
 
 def make_dataset(cfg: DictConfig, out_dir: Path) -> OfflineDataset:
-    """Read ``cfg.path``; collect it first when missing and ``cfg.generate_env`` is set."""
-    path = cfg.path
-    if path is None and cfg.generate_env is None:
-        raise ValueError(
-            "set dataset.path=FILE (a D4RL-format HDF5), or dataset.generate_env=ENV "
-            "to collect random data"
-        )
-    if path is None:
-        path = Path(out_dir) / f"{cfg.generate_env}_random_{cfg.generate_size}.hdf5"
-    if not os.path.exists(path) and cfg.generate_env is not None:
+    """Read ``cfg.path``; collect uniform-random data first only when asked
+    (:func:`~torchrl_maple.validation.dataset_plan`: ``cfg.generate=true`` for a path the user
+    gave, never over an existing file; ``cfg.generate_env`` without a path: into ``out_dir``)."""
+    path, generate = dataset_plan(
+        cfg.path,
+        generate=bool(cfg.get("generate", False)),
+        generate_env=cfg.generate_env,
+        default_dir=out_dir,
+        size=cfg.generate_size,
+    )
+    if generate:
+        log.info("collecting %d %s steps into %s", cfg.generate_size, cfg.generate_env, path)
         collect_dataset(
             cfg.generate_env, int(cfg.generate_size), seed=int(cfg.generate_seed), path=path
         )
@@ -69,10 +73,11 @@ def make_world_model(
 ):
     """Load ``cfg.path`` when set, else train on ``dataset`` and save into ``out_dir``.
 
-    Returns ``(model, report)``; the report is ``{}`` for a loaded model.
+    Returns ``(model, report)``; a loaded model's report is the one saved with it.
     """
     if cfg.get("path"):
-        return load_world_model(cfg.path, dataset, device=device), {}
+        model = load_world_model(cfg.path, dataset, device=device)
+        return model, {**getattr(model, "report_saved", {}), "path": str(cfg.path)}
     kwargs = OmegaConf.to_container(cfg, resolve=True)
     kwargs.pop("path", None)
     max_seconds = kwargs.pop("max_seconds", None)
@@ -86,7 +91,7 @@ def make_world_model(
         max_seconds=max_seconds,
     )
     report["path"] = save_world_model(
-        Path(out_dir) / "world_model.pt", model, dataset, config=kwargs
+        Path(out_dir) / "world_model.pt", model, dataset, config=kwargs, report=report
     )
     return model, report
 
@@ -95,9 +100,11 @@ def resolve_env_id(cfg: DictConfig, dataset: OfflineDataset) -> str:
     """``cfg.env_id``, else the dataset's metadata, else a clear error."""
     env_id = cfg.get("env_id") or dataset.env_id or cfg.dataset.get("env_id") or task_env_id(cfg)
     if env_id is None:
-        raise ValueError(
-            f"the dataset {dataset.path} has no env_id in its metadata: pass "
-            "env_id=HalfCheetah-v5 (a gymnasium id)"
+        raise ConfigError(
+            "env_id",
+            None,
+            f"the dataset {dataset.path} has no env_id in its metadata",
+            "pass env_id=HalfCheetah-v5 (a gymnasium id)",
         )
     return resolve_gym_id(str(env_id))
 

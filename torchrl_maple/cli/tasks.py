@@ -24,6 +24,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from torchrl_maple.data import OfflineDataset, env_family
+from torchrl_maple.errors import ConfigError
 
 __all__ = ["QUALITIES", "dataset_quality", "task_name", "resolve_task", "task_env_id"]
 log = logging.getLogger(__name__)
@@ -117,10 +118,12 @@ def resolve_task(cfg: DictConfig, dataset: OfflineDataset, env_id: str | None) -
     if OmegaConf.select(cfg, "task") is not None:
         task_env = task_env_id(cfg)
         if env_id and task_env and env_family(task_env) != env_family(env_id):
-            raise ValueError(
-                f"task={cfg.task.name} is a {task_env} task but the dataset {dataset.path} is "
-                f"{env_id} data: pass task={task_name(env_id, 'medium')} (or another quality), "
-                "or leave task unset to choose it from the dataset"
+            raise ConfigError(
+                "task",
+                str(cfg.task.name),
+                f"a {task_env} task but the dataset {dataset.path} is {env_id} data",
+                f"pass task={task_name(env_id, 'medium')} (or another quality), or leave task "
+                "unset to choose it from the dataset",
             )
         return str(cfg.task.name)
     name = task_name(env_id, dataset_quality(dataset))

@@ -22,6 +22,7 @@ from torchrl_maple import keys as K
 from torchrl_maple.data.errors import DatasetError
 from torchrl_maple.data.gym_utils import env_dims
 from torchrl_maple.data.stats import DatasetStats, compute_stats
+from torchrl_maple.io import to_strict_json
 
 REQUIRED_KEYS = ("observations", "actions", "rewards", "terminals", "timeouts")
 
@@ -127,7 +128,15 @@ def _read_metadata(f) -> dict:
     return metadata
 
 
+FLAG_KEYS = ("terminals", "timeouts")
+
+
 def _validate(path: Path, arrays: dict[str, np.ndarray], env_id: str | None) -> None:
+    """Shapes, dtypes, lengths and finiteness *as float32* (what training sees) of every array,
+    then the dims against ``env_id``'s spaces."""
+    for key, arr in arrays.items():
+        if arr.ndim == 0:
+            raise DatasetError(path, key, "a scalar, not an array of one row per transition")
     n = len(arrays["observations"])
     if n == 0:
         raise DatasetError(path, "observations", "empty dataset (0 transitions)")
@@ -139,17 +148,8 @@ def _validate(path: Path, arrays: dict[str, np.ndarray], env_id: str | None) -> 
                 f"length {len(arr)} differs from observations' length {n}",
                 "every D4RL array must have one row per transition",
             )
-        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
-            bad = int(np.argwhere(~np.isfinite(arr.reshape(n, -1)).all(axis=1))[0, 0])
-            raise DatasetError(
-                path,
-                key,
-                f"NaN or inf values (first at row {bad})",
-                "clean or drop those transitions",
-            )
-    for key in ("observations", "actions", "next_observations"):
-        if key in arrays and arrays[key].ndim != 2:
-            raise DatasetError(path, key, f"expected a 2-D array [N, dim], got {arrays[key].shape}")
+        _check_values(path, key, arr)
+    _check_shapes(path, arrays)
     if env_id is None:
         return
     obs_dim, act_dim = env_dims(env_id)
@@ -161,6 +161,53 @@ def _validate(path: Path, arrays: dict[str, np.ndarray], env_id: str | None) -> 
                 key,
                 f"dimension {got} does not match env {env_id!r} (expects {want})",
                 "pass the env the data was collected in",
+            )
+
+
+def _check_values(path: Path, key: str, arr: np.ndarray) -> None:
+    """Numbers only (flags: booleans or 0/1), finite once cast to float32."""
+    if key in FLAG_KEYS:
+        if arr.dtype.kind not in "biuf":
+            raise DatasetError(
+                path, key, f"flags stored as {arr.dtype} (not booleans or numbers)", "store 0/1"
+            )
+        if arr.dtype.kind != "b" and not np.isin(arr, (0, 1)).all():
+            bad = np.unique(arr[~np.isin(arr, (0, 1))])[:5].tolist()
+            raise DatasetError(path, key, f"flags must be 0 or 1, found {bad}", "store 0/1")
+        return
+    if arr.dtype.kind not in "biuf":
+        raise DatasetError(path, key, f"not numeric (dtype {arr.dtype})", "store floats")
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow to inf is what we look for
+        as_f32 = arr.astype(np.float32, copy=False)
+    finite = np.isfinite(as_f32).reshape(len(arr), -1).all(axis=1)
+    if not finite.all():
+        bad = int(np.argmin(finite))
+        raise DatasetError(
+            path,
+            key,
+            f"NaN or inf values as float32 (first at row {bad}; float32 holds |x| < 3.4e38)",
+            "clean or drop those transitions",
+        )
+
+
+def _check_shapes(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    for key in ("observations", "actions", "next_observations"):
+        if key in arrays and arrays[key].ndim != 2:
+            raise DatasetError(path, key, f"expected a 2-D array [N, dim], got {arrays[key].shape}")
+    if "next_observations" in arrays:
+        got, want = arrays["next_observations"].shape[1], arrays["observations"].shape[1]
+        if got != want:
+            raise DatasetError(
+                path,
+                "next_observations",
+                f"width {got} differs from observations' width {want}",
+                "next_observations must hold the next state of each row",
+            )
+    for key in ("rewards", *FLAG_KEYS):
+        shape = arrays[key].shape
+        if len(shape) > 2 or (len(shape) == 2 and shape[1] != 1):
+            raise DatasetError(
+                path, key, f"expected shape [N] or [N, 1], got {list(shape)}", "one value per row"
             )
 
 
@@ -292,7 +339,7 @@ def write_d4rl(
         metadata = data.metadata
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")  # see io.remove_stale_tmp
     arrays = {
         "observations": td[K.OBSERVATION],
         "actions": td[K.ACTION],
@@ -301,16 +348,24 @@ def write_d4rl(
         "terminals": td[K.NEXT_TERMINATED].reshape(-1),
         "timeouts": td[K.NEXT_TRUNCATED].reshape(-1),
     }
-    with h5py.File(tmp, "w") as f:
-        for key, value in arrays.items():
-            f.create_dataset(key, data=value.cpu().numpy(), compression="gzip")
-        if "infos" in td.keys():
-            for name, value in td["infos"].items():
-                f.create_dataset(f"infos/{name}", data=value.cpu().numpy(), compression="gzip")
-        group = f.create_group("metadata")
-        for name, value in (metadata or {}).items():
-            if not isinstance(value, (str, int, float, bool)):
-                value = json.dumps(value)
-            group.create_dataset(name, data=value)
-    os.replace(tmp, path)
+    try:
+        with h5py.File(tmp, "w") as f:
+            _write_arrays(f, td, arrays, metadata)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     return path
+
+
+def _write_arrays(f, td: TensorDict, arrays: dict, metadata: dict | None) -> None:
+    for key, value in arrays.items():
+        f.create_dataset(key, data=value.cpu().numpy(), compression="gzip")
+    if "infos" in td.keys():
+        for name, value in td["infos"].items():
+            f.create_dataset(f"infos/{name}", data=value.cpu().numpy(), compression="gzip")
+    group = f.create_group("metadata")
+    for name, value in (metadata or {}).items():
+        if not isinstance(value, (str, int, float, bool)):
+            value = json.dumps(to_strict_json(value), allow_nan=False)
+        group.create_dataset(name, data=value)

@@ -1,17 +1,7 @@
-"""The one error type raised for bad offline data."""
+"""The one error type raised for bad offline data (defined in :mod:`torchrl_maple.errors`)."""
 
 from __future__ import annotations
 
+from torchrl_maple.errors import DatasetError
 
-class DatasetError(ValueError):
-    """Bad offline data: the message names the file, the key, what is wrong and the fix."""
-
-    def __init__(self, path: object, key: str | None, problem: str, fix: str | None = None):
-        where = f"{path}" + (f" [{key}]" if key else "")
-        message = f"{where}: {problem}"
-        if fix:
-            message += f". Fix: {fix}"
-        super().__init__(message)
-        self.path = path
-        self.key = key
-        self.problem = problem
+__all__ = ["DatasetError"]

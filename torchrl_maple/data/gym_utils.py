@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 
 from torchrl_maple.data.scores import CANONICAL_GYM_IDS, env_family
+from torchrl_maple.errors import UnknownNameError
 
 
 def resolve_gym_id(name: str) -> str:
@@ -16,12 +17,14 @@ def resolve_gym_id(name: str) -> str:
 
     if name in gym.envs.registry:
         return name
-    family = env_family(name)
+    family = env_family(name) if isinstance(name, str) and name.strip() else ""
     if family in CANONICAL_GYM_IDS:
         return CANONICAL_GYM_IDS[family]
-    raise KeyError(
-        f"unknown env {name!r}: it is not a gymnasium id and its family {family!r} has no "
-        f"canonical env; pass a registered gymnasium id such as 'HalfCheetah-v5'"
+    raise UnknownNameError(
+        "env",
+        name,
+        f"not a registered gymnasium id, and its family {family!r} has no canonical env",
+        "pass a registered gymnasium id such as HalfCheetah-v5, Hopper-v5 or Walker2d-v5",
     )
 
 

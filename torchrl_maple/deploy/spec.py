@@ -17,9 +17,9 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import torch
-
 from torchrl_maple.checkpoint import FORMAT as CHECKPOINT_FORMAT
+from torchrl_maple.errors import CheckpointError, MapleError
+from torchrl_maple.io import load_torch_file
 
 MAPLE_FORMAT = "torchrl_maple.maple_checkpoint/1"
 """The MAPLE trainer checkpoints written before the unified format (still read)."""
@@ -28,7 +28,7 @@ ACTOR_PREFIX = "sac.actor_network_params."
 EXTRACTOR_PREFIX = "policy_context."
 
 
-class PolicyLoadError(ValueError):
+class PolicyLoadError(MapleError, ValueError):
     """A path that is not a loadable policy checkpoint, or one that does not fit its config."""
 
 
@@ -110,10 +110,11 @@ def run_dir_of(file) -> str:
 def read_checkpoint(path, env_id: str | None = None) -> PolicyCheckpoint:
     """Load a checkpoint file or run dir and read its policy (dispatch on ``"format"``)."""
     file, run_dir = find_checkpoint(path)
-    try:
-        state = torch.load(file, map_location="cpu", weights_only=False)
-    except Exception as err:  # noqa: BLE001 -- any unreadable file gets the same clear error
-        raise PolicyLoadError(f"cannot read {file!r} as a torch checkpoint: {err}") from None
+    try:  # checksum checked; any unreadable file gets the same clear error
+        state = load_torch_file(file, what="policy checkpoint")
+    except CheckpointError as err:
+        problem = err.problem
+        raise PolicyLoadError(f"cannot read {file!r} as a torch checkpoint: {problem}") from None
     fmt = state.get("format") if isinstance(state, dict) else None
     reader = _READERS.get(fmt)
     if reader is None:

@@ -28,6 +28,8 @@ from collections.abc import Callable, Iterable, Mapping
 import numpy as np
 from torchrl.envs.libs.gym import GymEnv
 
+from torchrl_maple.errors import MapleError
+
 PERTURB_FIELDS: dict[str, tuple[str, ...]] = {
     "gravity": ("opt.gravity",),
     "mass": ("body_mass", "body_inertia"),
@@ -38,7 +40,7 @@ PERTURB_FIELDS: dict[str, tuple[str, ...]] = {
 _TERM = re.compile(r"^\s*([A-Za-z_]+)\s*[:=]\s*([^\s,]+)\s*$")
 
 
-class PerturbationError(ValueError):
+class PerturbationError(MapleError, ValueError):
     """A perturbation spec that cannot be applied (unknown field, bad factor, malformed)."""
 
 

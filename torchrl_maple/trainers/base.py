@@ -42,6 +42,7 @@ from torchrl.trainers import Trainer
 from torchrl.trainers.trainers import DefaultOptimizationStepper, TargetNetUpdaterHook
 from tqdm.auto import tqdm
 
+from torchrl_maple.errors import CheckpointError, NonFiniteError
 from torchrl_maple.io import atomic_write_json
 
 OWN_STAGES = ("epoch_end", "checkpoint")
@@ -124,6 +125,9 @@ class OfflineTrainer(Trainer):
         self.sample_batch, self.policy = sample_batch, policy
         self.output_dir, self.progress, self.name = output_dir, progress, name or self.kind
         self.epoch, self.history, self.metrics = 0, [], {}
+        self.last_checkpoint: str | None = None
+        """Set by the checkpoint hook: the latest checkpoint written (or resumed from)."""
+        self._finite: list[torch.Tensor] = []  # per step: is each loss finite (no sync)
         self.phase_seconds = {self.collect_phase: 0.0, self.update_phase: 0.0, "evaluation": 0.0}
         self._own_ops = {stage: [] for stage in OWN_STAGES}
         self._setup_done, self._bar, self._t_mark = False, None, None
@@ -133,6 +137,7 @@ class OfflineTrainer(Trainer):
             self.register_op("post_optim", TargetNetUpdaterHook(target_net_updater))
         self.register_op("post_optim_complete_log", self._record_losses)
         self.register_op("post_steps", self._count_epoch)
+        self.register_op("post_steps", self._check_finite)  # before evaluation and checkpoints
         for hook in hooks:
             self.add_hook(hook)
 
@@ -163,6 +168,35 @@ class OfflineTrainer(Trainer):
             for key, value in average_losses.items():
                 self.metrics[f"train/{key}"] = float(value.detach())
         return None
+
+    def compute_loss(self, batch: TensorDictBase, method: str | None = None):
+        """TorchRL's loss of one step; records whether each ``loss_*`` is finite (no sync)."""
+        losses = super().compute_loss(batch, method)
+        if method is not None or not isinstance(losses, TensorDictBase):
+            return losses
+        names = [k for k in losses.keys() if isinstance(k, str) and k.startswith("loss")]
+        self._loss_names = names
+        self._finite.append(torch.stack([losses[k].detach().isfinite().all() for k in names]))
+        return losses
+
+    def _check_finite(self) -> None:
+        """After the epoch's steps (one sync), before any evaluation or checkpoint: a NaN/inf
+        loss stops training with an error naming the loss and the update."""
+        if not self._finite:
+            return
+        finite, self._finite = torch.stack(self._finite), []
+        if bool(finite.all()):
+            return
+        step, col = (int(i) for i in torch.nonzero(~finite)[0])
+        epoch = self.epoch  # already counted
+        update = (epoch - 1) * self.steps_per_epoch + step + 1
+        raise NonFiniteError(
+            f"{self._loss_names[col]} became NaN or inf at update {update} (epoch {epoch}, "
+            f"step {step + 1} of {self.steps_per_epoch}); training stopped, the last good "
+            f"checkpoint is {self.last_checkpoint or 'none (no checkpoint written yet)'}",
+            "lower the learning rate (trainer.lr), check the dataset's scale (rewards, "
+            "observations), or resume from that checkpoint in a new run with other settings",
+        )
 
     def _count_epoch(self) -> None:
         self.epoch += 1
@@ -197,6 +231,10 @@ class OfflineTrainer(Trainer):
             if self.epoch < self.epochs:
                 self._stop_training = False
                 super().train()
+        except NonFiniteError as err:
+            self.epoch -= 1  # the failed epoch does not count
+            self.write_summary(stopped=str(err))  # strict JSON; the last checkpoint is kept
+            raise
         finally:
             self._bar.close()
         return self.write_summary()
@@ -249,15 +287,19 @@ class OfflineTrainer(Trainer):
         """Restore what :meth:`checkpoint_state` wrote."""
         try:
             self.loss_module.load_state_dict(state["loss"])
-        except RuntimeError as err:
-            raise ValueError(
-                f"checkpoint {path!r} does not fit these networks (other dims or algo?): {err}"
+            if "optimizer" in state:
+                self.optimizer.load_state_dict(state["optimizer"])
+            else:  # a checkpoint of the earlier trainer: one optimizer per parameter group
+                names = [group.get("name") for group in self.optimizer.param_groups]
+                merged = merge_optimizer_states(state["optimizers"], names)
+                self.optimizer.load_state_dict(merged)
+        except (RuntimeError, KeyError, ValueError, TypeError) as err:
+            reason = str(err).splitlines()[0][:200]
+            raise CheckpointError(
+                path,
+                f"does not fit these networks (another algo or other dims?): {reason}",
+                "resume with the config that wrote it, or use another checkpoint_dir",
             ) from None
-        if "optimizer" in state:
-            self.optimizer.load_state_dict(state["optimizer"])
-        else:  # a checkpoint of the earlier trainer: one optimizer per parameter group
-            names = [group.get("name") for group in self.optimizer.param_groups]
-            self.optimizer.load_state_dict(merge_optimizer_states(state["optimizers"], names))
         self.epoch = int(state["epoch"])
         self.history = list(state["history"])
         self.phase_seconds.update(state["phase_seconds"])
@@ -286,8 +328,9 @@ class OfflineTrainer(Trainer):
             )
         return out
 
-    def write_summary(self) -> dict:
-        summary = self.summary()
+    def write_summary(self, **extra) -> dict:
+        """The summary (plus ``extra`` entries), also written to ``summary.json`` (strict)."""
+        summary = {**self.summary(), **extra}
         if self.output_dir is not None:
             atomic_write_json(summary, os.path.join(self.output_dir, "summary.json"), indent=2)
         return summary

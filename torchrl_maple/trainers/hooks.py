@@ -15,14 +15,21 @@ op)``: it runs after the evaluation and before logging and checkpoints.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from torchrl.trainers.trainers import TrainerHookBase
 
+from torchrl_maple.checkpoint import load_checkpoint
 from torchrl_maple.evaluation import evaluate, make_eval_env
+from torchrl_maple.io import remove_stale_tmp
 from torchrl_maple.trainers.checkpoint import LATEST, latest_checkpoint, load_trainer, save_trainer
+from torchrl_maple.validation import check_resume_config
+
+log = logging.getLogger(__name__)
 
 
 def _check_every(name: str, every: int) -> None:
@@ -138,10 +145,35 @@ class Evaluation(TrainerHookBase):
 
 
 class LogMetrics(TrainerHookBase):
-    """Log each epoch's numeric metrics and phase times to a TorchRL logger (step = epoch)."""
+    """Log each epoch's numeric metrics and phase times to a TorchRL logger (step = epoch).
 
-    def __init__(self, logger):
+    On resume, :meth:`rewind` drops the CSV rows of epochs after the checkpoint (they are run
+    again), so that no epoch appears twice; scalars under ``keep_prefixes`` (the world model's,
+    logged once before policy training) are kept.
+    """
+
+    def __init__(self, logger, keep_prefixes: tuple[str, ...] = ("world_model",)):
         self.logger = logger
+        self.keep_prefixes = keep_prefixes
+
+    def rewind(self, epoch: int) -> int:
+        """Delete the CSV logger's rows with step > ``epoch``; returns how many were dropped."""
+        log_dir = getattr(getattr(self.logger, "experiment", None), "log_dir", None)
+        scalars = Path(log_dir) / "scalars" if isinstance(log_dir, str) else None
+        if scalars is None or not scalars.is_dir():
+            return 0
+        dropped = 0
+        for csv in sorted(scalars.rglob("*.csv")):
+            if csv.relative_to(scalars).as_posix().startswith(self.keep_prefixes):
+                continue
+            lines = csv.read_text().splitlines(keepends=True)
+            keep = [line for line in lines if _csv_step(line) <= epoch]
+            if len(keep) != len(lines):
+                with open(csv, "r+") as f:  # in place: the logger may hold it open to append
+                    f.write("".join(keep))
+                    f.truncate()
+                dropped += len(lines) - len(keep)
+        return dropped
 
     def register(self, trainer, name: str = "log_metrics") -> None:
         self.trainer = trainer
@@ -163,8 +195,23 @@ class LogMetrics(TrainerHookBase):
         return None
 
 
+def _csv_step(line: str) -> float:
+    try:
+        return float(line.split(",", 1)[0])
+    except ValueError:
+        return -1.0  # a header or a damaged line: keep it
+
+
 class Checkpointing(TrainerHookBase):
-    """Atomic checkpoints every ``every`` epochs (and after the last); ``resume`` continues.
+    """Atomic, checksummed checkpoints every ``every`` epochs (and after the last); ``resume``
+    continues strictly.
+
+    A resume refuses a config (``config``, and the trainer's own ``config`` entry) that differs
+    from the checkpoint's, except entries that cannot change the result (``progress``, the
+    logger, a larger number of epochs, ...:
+    :data:`~torchrl_maple.validation.RESUME_SAFE_KEYS`); it logs "resumed from epoch N",
+    removes the temporary files left by a killed writer and rewinds the registered modules with
+    a ``rewind(epoch)`` method (the CSV logs), so that no epoch is logged twice.
 
     Args:
         directory: where ``checkpoint.pt`` (the latest) is written.
@@ -195,17 +242,49 @@ class Checkpointing(TrainerHookBase):
         trainer.register_module(name, self)
 
     def maybe_resume(self) -> None:
-        path = latest_checkpoint(self.directory) if self.resume else None
+        if not self.resume:
+            return
+        trainer = self.trainer
+        for folder in (self.directory, getattr(trainer, "output_dir", None)):
+            if folder is not None:
+                remove_stale_tmp(folder)
+        path = latest_checkpoint(self.directory)
         if path is not None:
-            load_trainer(self.trainer, path)
-            self.resumed_from = path
+            self.check_resume(path)
+            load_trainer(trainer, path)
+            self.resumed_from = trainer.last_checkpoint = path
+            log.info("resumed from epoch %d (%s)", trainer.epoch, path)
+        for module in list(getattr(trainer, "_modules", {}).values()):
+            rewind = getattr(module, "rewind", None)
+            if callable(rewind):
+                rewind(trainer.epoch)
+
+    def check_resume(self, path: str) -> None:
+        """The checkpoint at ``path`` may be resumed with this run's config (else ConfigError)."""
+        state = load_checkpoint(path, self.trainer.kind)
+        epoch = int(state["epoch"])
+        if self.config is not None:
+            check_resume_config(
+                state.get("run_config"), self.config, checkpoint_epoch=epoch, path=path
+            )
+        current = self.trainer.checkpoint_state().get("config")
+        if isinstance(current, dict):
+            check_resume_config(
+                state.get("config"),
+                current,
+                checkpoint_epoch=epoch,
+                epochs_key="epochs",
+                safe=(),
+                path=path,
+            )
 
     def __call__(self) -> None:
         trainer = self.trainer
         if not trainer.is_due(self.every):
             return
         extra = {"run_config": self.config}
-        save_trainer(trainer, os.path.join(self.directory, LATEST), extra)
+        latest = save_trainer(trainer, os.path.join(self.directory, LATEST), extra)
+        trainer.last_checkpoint = f"{latest} (epoch {trainer.epoch})"
         if self.keep_all:
             name = f"checkpoint_{trainer.epoch:04d}.pt"
             save_trainer(trainer, os.path.join(self.directory, name), extra)

@@ -24,6 +24,7 @@ from tqdm.auto import tqdm
 
 from torchrl_maple import keys as K
 from torchrl_maple.data.d4rl_io import OfflineDataset
+from torchrl_maple.errors import ConfigError, NonFiniteError
 from torchrl_maple.modules.dynamics import GaussianEnsemble
 from torchrl_maple.objectives.dynamics_loss import DynamicsLoss, dynamics_targets
 from torchrl_maple.precision import DEFAULT_PRECISION, autocast, check_precision
@@ -55,7 +56,12 @@ def _split(data: TensorDict, holdout_size: int | None, gen: torch.Generator):
     n = data.shape[0]
     n_hold = min(int(0.2 * n), 1000) if holdout_size is None else int(holdout_size)
     if not 1 <= n_hold < n:
-        raise ValueError(f"holdout_size must be in [1, {n - 1}] for {n} transitions, got {n_hold}")
+        raise ConfigError(
+            "holdout_size",
+            n_hold,
+            f"must be in [1, {n - 1}] for {n} transitions (dataset too small?)",
+            "use a larger dataset or another holdout_size",
+        )
     perm = torch.randperm(n, generator=gen)
     return data[perm[n_hold:]], data[perm[:n_hold]]
 
@@ -119,9 +125,11 @@ def train_world_model(
         (3, 2)
     """
     check_precision(precision)
-    if patience < 1 or batch_size < 1 or lr <= 0:
-        raise ValueError(
-            f"need patience >= 1, batch_size >= 1, lr > 0; got {patience}, {batch_size}, {lr}"
+    if patience < 1 or batch_size < 1 or not lr > 0:
+        raise ConfigError(
+            "patience, batch_size, lr",
+            (patience, batch_size, lr),
+            "need patience >= 1, batch_size >= 1 and lr > 0",
         )
     t0 = time.perf_counter()
     gen = torch.Generator().manual_seed(seed)
@@ -149,6 +157,7 @@ def train_world_model(
     while stale < patience and (max_epochs is None or epoch < max_epochs):
         train_loss = _train_epoch(loss_fn, optim, train, boot, batch_size, gen, precision)
         mse = holdout_mse(model, hold)
+        _check_finite(epoch + 1, train_loss, mse)
         improved = best.update(mse)
         history.append(mse)
         stale = 0 if improved.any() else stale + 1
@@ -165,6 +174,21 @@ def train_world_model(
             "world_model/holdout_mse_elites", report["holdout_mse_elites"], step=epoch
         )
     return model, report
+
+
+def _check_finite(epoch: int, train_loss: torch.Tensor, mse: torch.Tensor) -> None:
+    """Stop with an error naming the epoch when the loss or a holdout MSE is NaN or inf (never
+    fall back silently to earlier or initial weights)."""
+    if bool(torch.isfinite(train_loss)) and bool(torch.isfinite(mse).all()):
+        return
+    what = "training loss" if not bool(torch.isfinite(train_loss)) else "holdout MSE"
+    members = torch.nonzero(~torch.isfinite(mse)).flatten().tolist()
+    raise NonFiniteError(
+        f"world-model {what} became NaN or inf at epoch {epoch}"
+        + (f" (members {members})" if members else "")
+        + "; training stopped (no model is returned or saved)",
+        "lower world_model.lr, or check the dataset's scale (values near float32's limit)",
+    )
 
 
 def make_adam(params, lr: float, device="cpu") -> torch.optim.Adam:

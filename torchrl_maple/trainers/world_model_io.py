@@ -10,6 +10,7 @@ import os
 
 from torchrl_maple import keys as K
 from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
+from torchrl_maple.errors import CheckpointError, CheckpointNotFoundError, ConfigError
 from torchrl_maple.modules.dynamics import GaussianEnsemble
 
 KIND = "world_model"
@@ -33,9 +34,14 @@ def dataset_fingerprint(dataset) -> dict:
 
 
 def save_world_model(
-    path, model: GaussianEnsemble, dataset=None, config: dict | None = None
+    path,
+    model: GaussianEnsemble,
+    dataset=None,
+    config: dict | None = None,
+    report: dict | None = None,
 ) -> str:
-    """Write ``model`` (and the fingerprint of ``dataset``, and any ``config``) to ``path``."""
+    """Write ``model`` (and the fingerprint of ``dataset``, any ``config`` and the training
+    ``report``) to ``path``, atomically and with a checksum."""
     path = os.fspath(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     state = {
@@ -44,6 +50,7 @@ def save_world_model(
         "elites": model.elites.cpu().tolist(),
         "fingerprint": dataset_fingerprint(dataset) if dataset is not None else None,
         "config": dict(config or {}),
+        "report": {k: v for k, v in (report or {}).items() if k != "history"},
     }
     save_checkpoint(path, KIND, state)
     return path
@@ -54,17 +61,13 @@ def load_world_model(
 ) -> GaussianEnsemble:
     """Read a file written by :func:`save_world_model`.
 
-    With ``dataset``, its observation/action dims must match the model's (else ``ValueError``
-    naming both); a different dataset of the same dims logs a warning, or raises with
-    ``strict_fingerprint=True``.
+    With ``dataset``, its observation/action dims must match the model's (else a
+    :class:`~torchrl_maple.errors.CheckpointError` naming both); a different dataset of the same
+    dims logs a warning, or raises with ``strict_fingerprint=True``. A missing, unreadable or
+    corrupted file (checksum) raises a ``CheckpointError`` naming the file.
     """
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(
-            f"world model file {path!r} not found; train one with "
-            "recipes/train_world_model.py or train_world_model()"
-        )
-    payload = load_checkpoint(path, KIND)
+    payload = read_world_model_file(path)
     cfg = payload["model_config"]
     if dataset is not None:
         _check_dataset(path, cfg, payload.get("fingerprint"), dataset, strict_fingerprint)
@@ -76,17 +79,46 @@ def load_world_model(
         hidden=cfg["hidden"],
         layers=cfg["layers"],
     )
-    model.load_state_dict(payload["state_dict"])
+    try:
+        model.load_state_dict(payload["state_dict"])
+    except (RuntimeError, KeyError) as err:
+        raise CheckpointError(
+            path, f"weights do not fit the saved model config ({str(err)[:200]})", _FIX
+        ) from None
     model.config_saved = payload.get("config", {})
+    model.report_saved = payload.get("report", {})
     return model.to(device)
+
+
+_FIX = "train one with recipes/train_world_model.py or train_world_model(), or pass its path"
+_MODEL_KEYS = ("obs_dim", "act_dim", "num_members", "num_elites", "hidden", "layers")
+
+
+def read_world_model_file(path) -> dict:
+    """The payload of a world-model file, its checksum, format and kind checked (no model is
+    built).
+
+    Raises:
+        CheckpointError: naming the file when it is missing, unreadable, corrupted or not a
+            world model.
+    """
+    if not os.path.isfile(os.fspath(path)):
+        raise CheckpointNotFoundError(path, "world model file not found", _FIX)
+    payload = load_checkpoint(path, KIND)
+    cfg = payload.get("model_config")
+    if not isinstance(cfg, dict) or any(k not in cfg for k in _MODEL_KEYS):
+        raise CheckpointError(path, "the world model file lacks its model config", _FIX)
+    return payload
 
 
 def _check_dataset(path, cfg, fingerprint, dataset, strict) -> None:
     if (dataset.observation_dim, dataset.action_dim) != (cfg["obs_dim"], cfg["act_dim"]):
-        raise ValueError(
-            f"world model {path!r} has obs_dim={cfg['obs_dim']}, act_dim={cfg['act_dim']} but the "
+        raise CheckpointError(
+            path,
+            f"world model has obs_dim={cfg['obs_dim']}, act_dim={cfg['act_dim']} but the "
             f"dataset {dataset.metadata.get('env_id')!r} has obs_dim={dataset.observation_dim}, "
-            f"act_dim={dataset.action_dim}; train a world model on this dataset"
+            f"act_dim={dataset.action_dim}",
+            "train a world model on this dataset",
         )
     if fingerprint is None:
         return
@@ -98,5 +130,7 @@ def _check_dataset(path, cfg, fingerprint, dataset, strict) -> None:
             f"({current['env_id']}, {current['n_transitions']})"
         )
         if strict:
-            raise ValueError(msg + "; pass strict_fingerprint=False to use it anyway")
+            raise ConfigError(
+                "strict_fingerprint", True, msg, "pass strict_fingerprint=False to use it anyway"
+            )
         log.warning(msg)
