@@ -18,7 +18,7 @@ import torch
 from torchrl_maple.cli import user_errors
 from torchrl_maple.data import collect_dataset
 from torchrl_maple.envs import make_model_env
-from torchrl_maple.errors import ConfigError, MapleError, NonFiniteError
+from torchrl_maple.errors import CheckpointError, ConfigError, MapleError, NonFiniteError
 from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import Checkpointing, LogMetrics, MapleConfig, MapleTrainer
 from torchrl_maple.trainers.checkpoint import load_checkpoint
@@ -161,12 +161,13 @@ def pendulum():
     return dataset, model
 
 
-def _trainer(pendulum, out: Path, hooks=(), **config) -> MapleTrainer:
+def _trainer(pendulum, out: Path, hooks=(), context=True, **config) -> MapleTrainer:
     dataset, model = pendulum
     torch.manual_seed(0)
     loss = make_maple_loss(
         3,
         1,
+        context=context,
         hidden_size=8,
         context_dim=4,
         actor_hidden=(16,),
@@ -279,3 +280,11 @@ def test_resume_is_strict_logs_and_cleans_up(pendulum, tmp_path, caplog):
         .splitlines()
     ]
     assert steps == [1, 2, 3, 4, 5]  # epoch 3 ran twice, is logged once
+
+
+def test_a_mopo_checkpoint_does_not_resume_a_maple_trainer(pendulum, tmp_path):
+    ckpt = str(tmp_path / "ckpt")
+    _trainer(pendulum, tmp_path, [Checkpointing(ckpt, every=1)], context=False, epochs=1).train()
+    maple = _trainer(pendulum, tmp_path, [Checkpointing(ckpt, resume=True)], epochs=2)
+    with pytest.raises(CheckpointError, match=r"checkpoint.pt: does not fit these networks"):
+        maple.train()
