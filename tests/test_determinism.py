@@ -10,6 +10,8 @@ from pathlib import Path
 
 import torch
 
+from torchrl_maple.io import load_torch_file
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -44,7 +46,7 @@ def _tensors(obj, prefix: str = "") -> dict[str, torch.Tensor]:
 def _state(run: Path) -> dict[str, torch.Tensor]:
     state = {}
     for name in ("world_model.pt", "checkpoints/checkpoint.pt"):
-        payload = torch.load(run / name, map_location="cpu", weights_only=False)
+        payload = load_torch_file(run / name)  # checksum checked, the sealed payload
         state.update(_tensors(payload, name))
     return state
 
