@@ -21,7 +21,7 @@ from torchrl_maple.envs import make_model_env
 from torchrl_maple.errors import CheckpointError, ConfigError, MapleError, NonFiniteError
 from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import Checkpointing, LogMetrics, MapleConfig, MapleTrainer
-from torchrl_maple.trainers.checkpoint import load_checkpoint
+from torchrl_maple.trainers.checkpoint import load_trainer
 from torchrl_maple.trainers.world_model import train_world_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -197,18 +197,19 @@ def _trainer(pendulum, out: Path, hooks=(), context=True, **config) -> MapleTrai
 
 
 class Diverge:
-    """From epoch ``at`` on, a learning rate of 1e6: the losses blow up to NaN/inf."""
-
-    priority = 0
+    """From epoch ``at`` on, a learning rate of 1e12: the losses blow up to NaN/inf."""
 
     def __init__(self, at: int):
         self.at = at
 
-    def pre_epoch(self, trainer):
-        if trainer.epoch + 1 >= self.at:
-            for opt in trainer.optimizers.values():
-                for group in opt.param_groups:
-                    group["lr"] = 1e12
+    def register(self, trainer):
+        self.trainer = trainer
+        trainer.register_op("pre_optim_steps", self)
+
+    def __call__(self):
+        if self.trainer.epoch + 1 >= self.at:
+            for group in self.trainer.optimizer.param_groups:
+                group["lr"] = 1e12
 
 
 def test_nan_stops_training_with_a_usable_checkpoint_and_strict_json(pendulum, tmp_path):
@@ -224,7 +225,7 @@ def test_nan_stops_training_with_a_usable_checkpoint_and_strict_json(pendulum, t
     summary = json.loads((tmp_path / "summary.json").read_text(), parse_constant=refuse)
     assert summary["epochs"] == 1 and "NaN or inf" in summary["stopped"]
     fresh = _trainer(pendulum, tmp_path / "fresh")
-    load_checkpoint(fresh, str(ckpt / "checkpoint.pt"))
+    load_trainer(fresh, str(ckpt / "checkpoint.pt"))
     assert fresh.epoch == 1
     assert all(torch.isfinite(p).all() for p in fresh.loss.parameters())
 
@@ -241,10 +242,12 @@ def test_resume_is_strict_logs_and_cleans_up(pendulum, tmp_path, caplog):
     ckpt = tmp_path / "ckpt"
 
     class Kill:
-        priority = 99
+        def register(self, trainer):
+            self.trainer = trainer
+            trainer.register_op("checkpoint", self)  # after Checkpointing's own op
 
-        def post_epoch(self, trainer, metrics):
-            if trainer.epoch == 3:
+        def __call__(self):
+            if self.trainer.epoch == 3:
                 raise KeyboardInterrupt
 
     config = {"trainer": {"lr": 3e-4, "epochs": 4}, "progress": True}
