@@ -21,6 +21,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_maple.data import collect_dataset
 from torchrl_maple.envs import imagine, make_model_env
+from torchrl_maple.io import to_strict_json
 from torchrl_maple.modules import GaussianEnsemble
 from torchrl_maple.objectives import make_maple_loss
 
@@ -84,7 +85,7 @@ def main() -> None:
         "collector_round_cpu_s": best["collector"][1],
         "collector_overhead_cpu": best["collector"][1] / best["direct"][1] - 1.0,
     }
-    print(json.dumps(out, indent=1))
+    print(json.dumps(to_strict_json(out), indent=1, allow_nan=False))
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_maple.data import collect_dataset
 from torchrl_maple.envs import imagine, make_model_env
+from torchrl_maple.io import to_strict_json
 from torchrl_maple.modules import GaussianEnsemble
 from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.precision import DEFAULT_PRECISION
@@ -225,7 +226,7 @@ def main() -> None:
         },
         "maple200_round_s": roll["maple200_round_cpu_s"],
     }
-    print(json.dumps(out, indent=1))
+    print(json.dumps(to_strict_json(out), indent=1, allow_nan=False))
 
 
 if __name__ == "__main__":

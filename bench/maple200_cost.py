@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from torchrl_maple.io import to_strict_json
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -77,7 +79,7 @@ def main() -> None:
     a, b = (results[k]["cpu_s_per_epoch"] for k in ("maple", "maple200"))
     results["ratio_maple200_over_maple20"] = {k: b[k] / a[k] for k in a if a[k] > 0}
     results["settings"] = {"starts": args.starts, "sac_steps": max(1, args.starts // 50)}
-    print(json.dumps(results, indent=1))
+    print(json.dumps(to_strict_json(results), indent=1, allow_nan=False))
 
 
 if __name__ == "__main__":

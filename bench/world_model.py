@@ -32,6 +32,7 @@ from torch.nn import functional as F
 
 from torchrl_maple.data import DatasetStats
 from torchrl_maple.envs import EnsembleModelEnv, imagine
+from torchrl_maple.io import to_strict_json
 from torchrl_maple.modules import GaussianEnsemble
 from torchrl_maple.modules.dynamics import auto_chunk_size
 from torchrl_maple.objectives.dynamics_loss import DynamicsLoss
@@ -221,7 +222,7 @@ def main() -> None:
     result["matmul_gflops"] = sorted(samples)[len(samples) // 2]  # the median: the ceiling
     for v in ens.values():
         v["rollout_fraction_of_matmul"] = v["rollout_gflops"] / result["matmul_gflops"]
-    print(json.dumps(result, indent=1))
+    print(json.dumps(to_strict_json(result), indent=1, allow_nan=False))
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from torchrl_maple.deploy.policy import DeployedPolicy, load_policy
+from torchrl_maple.io import to_strict_json
 
 FORMATS = ("torch.export", "torchscript")
 
@@ -126,7 +127,7 @@ def export_policy(path, out, *, format: str | None = None, env_id: str | None = 
         "initial_state": "zeros (hidden and prev_action) at each episode start",
         "spec": policy.spec.to_dict(),
     }
-    extra = {"policy.json": json.dumps(meta)}
+    extra = {"policy.json": json.dumps(to_strict_json(meta), allow_nan=False)}
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     with torch.no_grad():
         if fmt == "torch.export":
@@ -138,5 +139,5 @@ def export_policy(path, out, *, format: str | None = None, env_id: str | None = 
         else:
             scripted = torch.jit.trace(step, inputs)
             torch.jit.save(scripted, out, _extra_files=extra)
-    Path(out + ".json").write_text(json.dumps(meta, indent=2))
+    Path(out + ".json").write_text(json.dumps(to_strict_json(meta), indent=2, allow_nan=False))
     return out

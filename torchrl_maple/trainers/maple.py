@@ -16,6 +16,7 @@ batch counts transitions, as MOPO's SAC does.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
@@ -29,6 +30,7 @@ from torchrl_maple import keys as K
 from torchrl_maple.data import make_fifo_buffer, make_segment_buffer, make_segments, segment_steps
 from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.envs.model_env import add_valid_mask
+from torchrl_maple.errors import ConfigError
 from torchrl_maple.modules.mixed_precision import mixed_precision_policy
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss
 from torchrl_maple.trainers.base import OfflineTrainer
@@ -82,11 +84,13 @@ class MapleConfig:
         ):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
-                raise ValueError(f"MapleConfig.{name} must be a positive int, got {value!r}")
+                raise ConfigError(f"MapleConfig.{name}", value, "must be a positive int")
         if not 0.0 <= self.real_ratio <= 1.0:
-            raise ValueError(f"MapleConfig.real_ratio must be in [0, 1], got {self.real_ratio}")
-        if self.lr <= 0 or not 0 < self.tau <= 1:
-            raise ValueError(f"need lr > 0 and 0 < tau <= 1, got {self.lr}, {self.tau}")
+            raise ConfigError("MapleConfig.real_ratio", self.real_ratio, "must be in [0, 1]")
+        for name, high in (("lr", math.inf), ("tau", 1.0), ("gamma", 1.0)):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.0 < value <= high):
+                raise ConfigError(f"MapleConfig.{name}", value, f"must be in (0, {high}]")
 
 
 @torch.no_grad()
