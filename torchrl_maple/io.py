@@ -127,7 +127,7 @@ def _torch_load(source, path: Path, what: str, fix: str | None, weights_only: bo
         reason = f"{type(err).__name__}: {err}".splitlines()[0][:200]
         raise CheckpointError(
             path,
-            f"cannot be read as a {what} (truncated, damaged or not a torch file; {reason})",
+            f"cannot read the file as a {what} (truncated, damaged or not a torch file; {reason})",
             fix or "pass a file written by this package",
         ) from None
 
