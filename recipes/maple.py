@@ -63,7 +63,7 @@ def validate_data(cfg: DictConfig, dataset, env_id: str, out: Path) -> None:
     if cfg.world_model.get("path"):
         check_world_model_file(cfg.world_model.path, dataset)
     if cfg.get("resume"):
-        check_resume_dir(cfg.get("checkpoint_dir") or out / "checkpoints", run_config)
+        check_resume_dir(cfg.get("checkpoint_dir") or out / "checkpoints", run_config, "maple")
 
 
 def apply_budget(cfg: DictConfig, overrides: list[str] = ()) -> DictConfig:

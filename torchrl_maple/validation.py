@@ -406,15 +406,17 @@ def check_resume_config(
         )
 
 
-def check_resume_dir(directory, config: Mapping) -> int | None:
-    """Before any work: if ``directory`` holds a trainer checkpoint, its checksum is intact and
-    ``config`` may resume it (:func:`check_resume_config`). Returns its epoch, or ``None``."""
-    from torchrl_maple.trainers.checkpoint import latest_checkpoint, read_checkpoint
+def check_resume_dir(directory, config: Mapping, kind: str | None = None) -> int | None:
+    """Before any work: if ``directory`` holds a trainer checkpoint (of ``kind``), its checksum
+    is intact and ``config`` may resume it (:func:`check_resume_config`). Returns its epoch, or
+    ``None`` when there is no checkpoint yet."""
+    from torchrl_maple.checkpoint import load_checkpoint
+    from torchrl_maple.trainers.checkpoint import latest_checkpoint
 
     path = latest_checkpoint(directory)
     if path is None:
         return None
-    state = read_checkpoint(path)
+    state = load_checkpoint(path, kind)
     epoch = int(state["epoch"])
     check_resume_config(state.get("run_config"), config, checkpoint_epoch=epoch, path=path)
     return epoch
