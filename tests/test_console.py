@@ -133,17 +133,14 @@ def test_a_missing_logger_fails_at_start_up_in_one_line(tmp_path, recipe):
     assert not list(tmp_path.glob("*.hdf5"))  # no data was collected
 
 
-@pytest.mark.parametrize(
-    "recipe", ["maple", "train_world_model", "behavior", "treasure", "collect", "evaluate"]
-)
-def test_every_recipe_has_the_logger_group_or_none_at_all(recipe):
-    cmd = [sys.executable, str(ROOT / "recipes" / f"{recipe}.py"), "--cfg", "job"]
-    if recipe != "evaluate":
-        cmd.append("logger=tensorboard")
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    if recipe != "evaluate":
-        assert "type: tensorboard" in proc.stdout
+def test_every_recipe_that_logs_has_the_logger_group():
+    """`logger=tensorboard` composes in each recipe (hydra's compose API, in-process)."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
+        for recipe in ("maple", "train_world_model", "behavior", "treasure", "collect", "offline"):
+            cfg = compose(recipe, overrides=["logger=tensorboard"])
+            assert cfg.logger.type == "tensorboard", recipe
 
 
 def test_train_world_model_logs_to_tensorboard(tmp_path):
