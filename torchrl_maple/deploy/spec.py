@@ -74,10 +74,12 @@ _READERS: dict[str, PolicyReader] = {}
 
 
 def register_policy_reader(fmt: str, reader: PolicyReader) -> None:
-    """Teach :func:`~torchrl_maple.load_policy` a checkpoint format.
+    """Teach :func:`~torchrl_maple.load_policy` a checkpoint format or unified-checkpoint kind.
 
-    ``reader(state, path, env_id) -> PolicyCheckpoint`` gets the loaded checkpoint dict (its
-    ``"format"`` is ``fmt``), its path and the env id the caller gave (or ``None``).
+    ``fmt`` is a legacy ``"format"`` or, for the one checkpoint format
+    (:mod:`torchrl_maple.checkpoint`), the trainer's ``"kind"`` (``"iql"``, ...).
+    ``reader(state, path, env_id) -> PolicyCheckpoint`` gets the loaded checkpoint dict, its
+    path and the env id the caller gave (or ``None``).
     """
     _READERS[fmt] = reader
 
