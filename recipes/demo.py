@@ -216,5 +216,5 @@ def demo_summary(summaries: dict, behaviour_score, seconds: float, args) -> dict
 
 
 if __name__ == "__main__":
-    with tqdm_logging():  # torchrl's INFO lines do not break the progress bars
+    with tqdm_logging(quiet_torchrl=True):  # no torchrl INFO line breaks the progress bars
         main()

@@ -160,3 +160,25 @@ def test_train_world_model_logs_to_tensorboard(tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert list((tmp_path / "logs").rglob("events.out.tfevents.*"))
+
+
+def test_recipes_show_torchrl_warnings_but_not_its_info_lines(monkeypatch):
+    import torchrl  # noqa: F401 - installs torchrl's console handler
+    import tqdm
+
+    from torchrl_maple.console import tqdm_logging
+
+    written = []
+    monkeypatch.setattr(tqdm.tqdm, "write", classmethod(lambda cls, s, **kw: written.append(s)))
+    monkeypatch.delenv("RL_LOGGING_LEVEL", raising=False)
+    torchrl_log = logging.getLogger("torchrl")
+    with tqdm_logging(quiet_torchrl=True):
+        torchrl_log.info("check_env_specs succeeded!")
+        torchrl_log.warning("a real warning")
+    assert not any("check_env_specs" in line for line in written)
+    assert any("a real warning" in line for line in written)
+    written.clear()
+    monkeypatch.setenv("RL_LOGGING_LEVEL", "INFO")  # the user's choice wins
+    with tqdm_logging(quiet_torchrl=True):
+        torchrl_log.info("Initialized LazyTensorStorage")
+    assert any("Initialized LazyTensorStorage" in line for line in written)

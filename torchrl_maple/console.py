@@ -10,13 +10,18 @@ the ``torchrl_maple.mujoco`` logger, printed as MuJoCo prints it). ``import torc
 installs it.
 
 :func:`tqdm_logging` routes the standard handlers of the root and ``torchrl`` loggers through
-``tqdm.write`` while a progress bar runs, so an INFO line never breaks a bar.
+``tqdm.write`` while a progress bar runs, so an INFO line never breaks a bar. With
+``quiet_torchrl=True`` (the recipes) torchrl's own console shows warnings and errors only, since
+its INFO lines (``Initialized LazyTensorStorage``, ``check_env_specs succeeded!`` at every
+evaluation env) repeat many times per run; torchrl's ``RL_LOGGING_LEVEL`` variable, when set,
+wins.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import os
 from collections.abc import Iterator
 
 __all__ = ["SILENCED_MUJOCO_WARNINGS", "silence_mujoco_settotalmass", "tqdm_logging"]
@@ -71,6 +76,13 @@ class _TqdmHandler(logging.StreamHandler):
             self.handleError(record)
 
 
+def _console_level(logger: logging.Logger, level: int, quiet_torchrl: bool) -> int:
+    """The new handler's level: torchrl's raised to WARNING when asked, unless the user chose."""
+    if quiet_torchrl and logger.name == "torchrl" and "RL_LOGGING_LEVEL" not in os.environ:
+        return max(level, logging.WARNING)
+    return level
+
+
 def _is_console(handler: logging.Handler) -> bool:
     return isinstance(handler, logging.StreamHandler) and not isinstance(
         handler, (logging.FileHandler, _TqdmHandler)
@@ -78,7 +90,7 @@ def _is_console(handler: logging.Handler) -> bool:
 
 
 @contextlib.contextmanager
-def tqdm_logging(*names: str) -> Iterator[None]:
+def tqdm_logging(*names: str, quiet_torchrl: bool = False) -> Iterator[None]:
     """Inside the block, the console handlers of root, ``torchrl`` and ``names`` use tqdm.write.
 
     Every stream handler that is not a file handler is swapped for one with the same stream,
@@ -94,7 +106,7 @@ def tqdm_logging(*names: str) -> Iterator[None]:
     for logger in loggers:
         for old in [h for h in logger.handlers if _is_console(h)]:
             new = _TqdmHandler(old.stream)
-            new.setLevel(old.level)
+            new.setLevel(_console_level(logger, old.level, quiet_torchrl))
             new.setFormatter(old.formatter)
             new.filters = list(old.filters)
             logger.removeHandler(old)

@@ -82,7 +82,7 @@ def recipe(
                 _check_start_up(cfg)
             except MissingExtraError as err:
                 sys.exit(f"error: {err}")
-            with tqdm_logging():
+            with tqdm_logging(quiet_torchrl=True):
                 return user_errors(fn)(cfg)
 
         _EXTRA_GROUPS[:] = list(extra_groups)
