@@ -12,15 +12,14 @@ import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
+from tiny_parts import tiny_loss_and_env
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_maple import export_policy, load_policy
 from torchrl_maple import keys as K
 from torchrl_maple.data import collect_dataset
 from torchrl_maple.deploy import PolicyLoadError
-from torchrl_maple.envs import make_model_env
 from torchrl_maple.io import load_torch_file
-from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import Checkpointing, MapleConfig, MapleTrainer
 from torchrl_maple.trainers.world_model import train_world_model
 
@@ -40,25 +39,7 @@ def _trained(pendulum_model, directory: Path, *, recurrent: bool):
     """A MAPLE (or MOPO) trainer after one short epoch, checkpointed into ``directory``."""
     dataset, model = pendulum_model
     torch.manual_seed(0)
-    loss = make_maple_loss(
-        3,
-        1,
-        context=recurrent,
-        hidden_size=8,
-        context_dim=4,
-        actor_hidden=(16,),
-        critic_hidden=(16,),
-        action_low=-2.0,
-        action_high=2.0,
-    )
-    env = make_model_env(
-        model,
-        dataset,
-        batch_size=20,
-        recurrent_states=loss.recurrent_states,
-        termination="none",
-        penalty_coef=0.0,
-    )
+    loss, env = tiny_loss_and_env(dataset, model, context=recurrent, penalty_coef=0.0)
     config = MapleConfig(
         horizon=3,
         rollout_batch_size=20,

@@ -14,12 +14,11 @@ from pathlib import Path
 
 import pytest
 import torch
+from tiny_parts import tiny_loss_and_env
 
 from torchrl_maple.cli import user_errors
 from torchrl_maple.data import collect_dataset
-from torchrl_maple.envs import make_model_env
 from torchrl_maple.errors import CheckpointError, ConfigError, MapleError, NonFiniteError
-from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import Checkpointing, LogMetrics, MapleConfig, MapleTrainer
 from torchrl_maple.trainers.checkpoint import load_trainer
 from torchrl_maple.trainers.world_model import train_world_model
@@ -164,25 +163,7 @@ def pendulum():
 def _trainer(pendulum, out: Path, hooks=(), context=True, **config) -> MapleTrainer:
     dataset, model = pendulum
     torch.manual_seed(0)
-    loss = make_maple_loss(
-        3,
-        1,
-        context=context,
-        hidden_size=8,
-        context_dim=4,
-        actor_hidden=(16,),
-        critic_hidden=(16,),
-        action_low=-2.0,
-        action_high=2.0,
-    )
-    env = make_model_env(
-        model,
-        dataset,
-        batch_size=20,
-        recurrent_states=loss.recurrent_states,
-        termination="none",
-        penalty_coef=0.25,
-    )
+    loss, env = tiny_loss_and_env(dataset, model, context=context, penalty_coef=0.25)
     settings = dict(horizon=3, rollout_batch_size=20, model_pool_size=60, batch_size=8)
     settings.update({"steps_per_epoch": 5, "epochs": 3, **config})
     return MapleTrainer(
