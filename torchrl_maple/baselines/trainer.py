@@ -28,6 +28,7 @@ from torchrl_maple.baselines.losses import Baseline
 from torchrl_maple.data import OfflineDataset, make_transition_buffer
 from torchrl_maple.evaluation import gym_env_factory
 from torchrl_maple.trainers import Checkpointing, Evaluation, LogMetrics, OfflineTrainer
+from torchrl_maple.validation import positive_int
 
 BATCH_KEYS = (
     K.OBSERVATION,
@@ -53,9 +54,7 @@ class OfflineConfig:
 
     def __post_init__(self) -> None:
         for name in ("updates", "batch_size", "eval_every", "eval_episodes"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"OfflineConfig.{name} must be a positive int, got {value!r}")
+            positive_int(f"OfflineConfig.{name}", getattr(self, name))
 
 
 class GroupedLoss(LossModule):

@@ -16,7 +16,6 @@ batch counts transitions, as MOPO's SAC does.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
@@ -30,11 +29,11 @@ from torchrl_maple import keys as K
 from torchrl_maple.data import make_fifo_buffer, make_segment_buffer, make_segments, segment_steps
 from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.envs.model_env import add_valid_mask
-from torchrl_maple.errors import ConfigError
 from torchrl_maple.modules.mixed_precision import mixed_precision_policy
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss
 from torchrl_maple.trainers.base import OfflineTrainer
 from torchrl_maple.trainers.world_model import make_adam
+from torchrl_maple.validation import number_in, positive_int
 
 STEP_KEYS = (
     K.OBSERVATION,
@@ -82,15 +81,11 @@ class MapleConfig:
             "steps_per_epoch",
             "epochs",
         ):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ConfigError(f"MapleConfig.{name}", value, "must be a positive int")
-        if not 0.0 <= self.real_ratio <= 1.0:
-            raise ConfigError("MapleConfig.real_ratio", self.real_ratio, "must be in [0, 1]")
-        for name, high in (("lr", math.inf), ("tau", 1.0), ("gamma", 1.0)):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and 0.0 < value <= high):
-                raise ConfigError(f"MapleConfig.{name}", value, f"must be in (0, {high}]")
+            positive_int(f"MapleConfig.{name}", getattr(self, name))
+        number_in("MapleConfig.real_ratio", self.real_ratio, 0.0, 1.0)
+        number_in("MapleConfig.lr", self.lr, 0.0, open_low=True)
+        for name in ("tau", "gamma"):
+            number_in(f"MapleConfig.{name}", getattr(self, name), 0.0, 1.0, open_low=True)
 
 
 @torch.no_grad()
