@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.cli import recipe
 from torchrl_maple.deploy import load_policy
-from torchrl_maple.deploy.evaluate import evaluate_deployed, strict_json
+from torchrl_maple.deploy.evaluate import evaluate_deployed
 from torchrl_maple.deploy.table5 import run_table5, table5_markdown
 from torchrl_maple.envs.perturb import parse_perturbation, perturbation_name
 from torchrl_maple.io import atomic_write_json
@@ -82,7 +82,7 @@ def evaluate_suite(cfg: DictConfig) -> dict:
     table = table5_markdown(rows)
     out.mkdir(parents=True, exist_ok=True)
     (out / "table5.md").write_text(table)
-    atomic_write_json(strict_json({"rows": rows, "episodes": cfg.episodes}), out / "table5.json")
+    atomic_write_json({"rows": rows, "episodes": cfg.episodes}, out / "table5.json")
     log.info("Table 5 -> %s\n%s", out / "table5.md", table)
     return {"rows": rows}
 

@@ -20,6 +20,7 @@ import logging
 import math
 import os
 import re
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -148,9 +149,9 @@ def to_strict_json(obj):
         return obj if math.isfinite(obj) else None
     if obj is None or isinstance(obj, (str, bool, int)):
         return obj
-    if isinstance(obj, dict):
+    if isinstance(obj, Mapping):  # dict, OmegaConf's DictConfig
         return {str(k): to_strict_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, set)):
+    if isinstance(obj, (Sequence, set)) and not isinstance(obj, bytes):  # list, tuple, ListConfig
         return [to_strict_json(v) for v in obj]
     if isinstance(obj, (torch.Tensor, np.ndarray, np.generic)):
         return to_strict_json(obj.tolist())

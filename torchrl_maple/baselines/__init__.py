@@ -9,7 +9,7 @@ from torchrl_maple.baselines.networks import (
     make_stochastic_actor,
     make_value,
 )
-from torchrl_maple.baselines.summary import benchmark_summary, dataset_task, strict_json
+from torchrl_maple.baselines.summary import benchmark_summary, dataset_task
 from torchrl_maple.baselines.trainer import BaselineTrainer, GroupedLoss, OfflineConfig
 
 __all__ = [
@@ -30,5 +30,4 @@ __all__ = [
     "make_stochastic_actor",
     "make_value",
     "resolve_budget",
-    "strict_json",
 ]

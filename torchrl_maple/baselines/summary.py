@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import math
 import os
-from collections.abc import Mapping
-
-import torch
 
 from torchrl_maple.data import OfflineDataset, env_family
+from torchrl_maple.io import to_strict_json
 
 QUALITIES = ("medium-expert", "medium-replay", "random", "medium", "expert")
 """Longest first, so that ``medium-expert`` is not read as ``medium``."""
@@ -40,21 +37,6 @@ def dataset_task(dataset: OfflineDataset, env_id: str) -> str:
     return family if quality is None else f"{family}-{quality}"
 
 
-def strict_json(obj):
-    """``obj`` with non-finite floats as ``None`` and tensors as lists (``json.dumps`` safe)."""
-    if isinstance(obj, Mapping):
-        return {str(k): strict_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [strict_json(v) for v in obj]
-    if torch.is_tensor(obj):
-        return strict_json(obj.tolist())
-    if hasattr(obj, "item") and callable(obj.item) and getattr(obj, "ndim", 1) == 0:
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def benchmark_summary(
     summary: dict,
     *,
@@ -84,4 +66,4 @@ def benchmark_summary(
         env_id=env_id,
         dataset=None if dataset.path is None else str(dataset.path),
     )
-    return strict_json(summary)
+    return to_strict_json(summary)

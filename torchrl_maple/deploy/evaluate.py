@@ -8,22 +8,10 @@ family's reference returns (the paper's Table 5 normalises the changed envs the 
 
 from __future__ import annotations
 
-import math
-
 from torchrl_maple.deploy.policy import DeployedPolicy
 from torchrl_maple.envs.perturb import parse_perturbation, perturbation_name, register_perturbed_env
 from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
-
-
-def strict_json(obj):
-    """``obj`` with every non-finite float replaced by ``None`` (strict JSON)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): strict_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [strict_json(v) for v in obj]
-    return obj
+from torchrl_maple.io import to_strict_json
 
 
 def evaluate_deployed(
@@ -78,4 +66,4 @@ def evaluate_deployed(
         algo=policy.spec.algo,
         deterministic=deterministic,
     )
-    return strict_json(out)
+    return to_strict_json(out)
