@@ -2,29 +2,9 @@
 
 from __future__ import annotations
 
-import os
-
 from torchrl_maple.data import OfflineDataset, env_family
+from torchrl_maple.data.quality import dataset_quality
 from torchrl_maple.io import to_strict_json
-
-QUALITIES = ("medium-expert", "medium-replay", "random", "medium", "expert")
-"""Longest first, so that ``medium-expert`` is not read as ``medium``."""
-
-
-def dataset_quality(dataset: OfflineDataset) -> str | None:
-    """``random`` / ``medium`` / ... from the metadata or the file name, if either says."""
-    meta = dataset.metadata
-    texts = (
-        meta.get("quality"),
-        meta.get("behavior_policy"),
-        meta.get("name"),
-        os.path.basename(str(dataset.path or "")),
-    )
-    for text in texts:
-        for quality in QUALITIES:
-            if text and quality in str(text).lower().replace("_", "-"):
-                return quality
-    return None
 
 
 def dataset_task(dataset: OfflineDataset, env_id: str) -> str:

@@ -18,61 +18,16 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import os
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from torchrl_maple.data import OfflineDataset, env_family
+from torchrl_maple.data.quality import QUALITIES, dataset_quality, task_name
 from torchrl_maple.errors import ConfigError
 
 __all__ = ["QUALITIES", "dataset_quality", "task_name", "resolve_task", "task_env_id"]
 log = logging.getLogger(__name__)
-# longest first: "medium-expert" must not be read as "medium"
-QUALITIES = ("medium-expert", "medium-replay", "random", "medium", "expert")
-ALIASES = {"mixed": "medium-replay", "med-expert": "medium-expert", "replay": "medium-replay"}
-
-
-def _quality_in(text: object) -> str | None:
-    text = str(text).lower().replace("_", "-")
-    for quality in QUALITIES:
-        if quality in text:
-            return quality
-    for alias, quality in ALIASES.items():
-        if alias in text:
-            return quality
-    return None
-
-
-def dataset_quality(dataset: OfflineDataset) -> str | None:
-    """``random`` / ``medium`` / ... from the metadata, else from a D4RL-style file name.
-
-    Examples:
-        >>> from types import SimpleNamespace as NS
-        >>> dataset_quality(NS(metadata={}, path="hopper-medium-replay-v2.hdf5"))
-        'medium-replay'
-        >>> dataset_quality(NS(metadata={"behavior_policy": "uniform"}, path="data.hdf5")) is None
-        True
-    """
-    meta = dataset.metadata or {}
-    if meta.get("quality"):
-        return _quality_in(meta["quality"])
-    for text in (meta.get("behavior_policy"), os.path.basename(str(dataset.path or ""))):
-        if text and (quality := _quality_in(text)):
-            return quality
-    return None
-
-
-def task_name(env_id: str | None, quality: str | None) -> str | None:
-    """``("Hopper-v5", "medium-replay") -> "hopper-medium-replay"`` (``None`` if either is).
-
-    Examples:
-        >>> task_name("HalfCheetah-v5", "medium-expert")
-        'halfcheetah-medium-expert'
-    """
-    if not env_id or not quality:
-        return None
-    return f"{env_family(str(env_id))}-{quality}"
 
 
 def task_env_id(cfg: DictConfig) -> str | None:
