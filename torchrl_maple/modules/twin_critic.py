@@ -80,9 +80,8 @@ def _batched_linear(h, w, b, shared: bool, fp32: bool) -> torch.Tensor:
     with ctx:
         if fp32:
             h = h.float()
-        if shared:
-            flat = torch.addmm(b.reshape(1, n * out), h, w.reshape(n * out, -1).t())
-            return flat.view(h.shape[0], n, out).transpose(0, 1)
+        if shared:  # the shared input seen by every critic (a stride-0 view, not a copy)
+            h = h.unsqueeze(0).expand(n, *h.shape)
         return torch.baddbmm(b.unsqueeze(1), h, w.transpose(1, 2))
 
 
