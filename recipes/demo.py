@@ -1,16 +1,21 @@
-"""The main job at reduced scale (``make demo``): MAPLE and MOPO on one HalfCheetah-v5 dataset.
+"""The main job at reduced scale (``make demo``): MAPLE and MOPO on one Hopper-v5 medium dataset.
 
-1. a HalfCheetah-v5 dataset: the shipped ``medium`` behaviour snapshot if the package has one,
-   else uniform-random actions (``collect_dataset``);
-2. one dynamics ensemble trained on it (shared by both algorithms here);
+1. a 20,000-step Hopper-v5 medium dataset from the package's shipped behaviour snapshot
+   (uniform-random actions only if no snapshot is shipped);
+2. one 7-member dynamics ensemble trained on it (shared by both algorithms here);
 3. MAPLE (GRU context, H = 10, lambda = 0.25, clip 40) and MOPO (no context, per-task H and
-   lambda) on the same trainer, with the recipe's config (``recipes/config/maple.yaml``) and
-   reduced sizes (fewer starts, pool, batch, steps, epochs, evaluation episodes);
-4. deployment in the real env, a table of return and D4RL normalized score (last and best), and
-   ``learning_curves.png``; all under ``outputs/demo/`` (``--out``).
+   lambda) with the recipe's config (``recipes/config/maple.yaml``) and reduced sizes (fewer
+   starts, pool, batch, epochs, evaluation episodes); with 2+ cores MOPO trains in a second
+   process while MAPLE trains here (``--no-parallel``: one after the other);
+4. deployment in the real env, a table of return and D4RL normalized score (last and best),
+   ``learning_curves.png`` and ``summary.json``; all under ``outputs/demo/`` (``--out``).
 
-    .venv/bin/python recipes/demo.py                 # ~7 min on 2 shared cores
+Hopper rather than HalfCheetah: at this budget (9,000 updates) both algorithms stand still on
+HalfCheetah medium, while on Hopper they leave standing still (README: Speed, the demo).
+
+    .venv/bin/python recipes/demo.py                 # ~8 min on 2 cores
     .venv/bin/python recipes/demo.py --epochs 4 --steps 50 --size 10000   # a quicker look
+    .venv/bin/python recipes/demo.py --env HalfCheetah-v5                 # another medium task
 
 The paper's scale is ``python recipes/maple.py dataset.path=FILE`` (defaults = the paper).
 """
@@ -18,6 +23,8 @@ The paper's scale is ``python recipes/maple.py dataset.path=FILE`` (defaults = t
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import os
 import time
 from pathlib import Path
 
@@ -38,7 +45,7 @@ from torchrl_maple.io import atomic_write_json
 from torchrl_maple.precision import DEFAULT_PRECISION
 
 CONFIG_DIR = str(Path(__file__).resolve().parent / "config")
-ENV_ID = "HalfCheetah-v5"
+ENV_ID = "Hopper-v5"  # where learning shows within the demo's time (README: Demo)
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -50,11 +57,18 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--algos", nargs="+", default=["maple", "mopo"], choices=["maple", "mopo"])
     p.add_argument("--size", type=int, default=20_000, help="transitions in the dataset")
     p.add_argument("--members", type=int, default=7, help="ensemble members (paper: 20)")
-    p.add_argument("--epochs", type=int, default=10, help="policy epochs (paper: 1000)")
-    p.add_argument("--steps", type=int, default=250, help="SAC steps per epoch (paper: 1000)")
+    p.add_argument("--epochs", type=int, default=18, help="policy epochs (paper: 1000)")
+    p.add_argument("--steps", type=int, default=500, help="SAC steps per epoch (paper: 1000)")
+    p.add_argument("--wm-seconds", type=float, default=120, help="world model training cap")
     p.add_argument("--eval-episodes", type=int, default=3)
     p.add_argument("--eval-every", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--parallel",
+        action=argparse.BooleanOptionalAction,
+        default=(os.cpu_count() or 1) >= 2,
+        help="train MOPO in a second process beside MAPLE (default: when 2+ cores)",
+    )
     p.add_argument(
         "--threads",
         type=int,
@@ -86,7 +100,7 @@ def compose(overrides: list[str]):
         return hydra_compose(config_name="maple", overrides=overrides)
 
 
-def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
+def run_algo(algo: str, args, dataset, model, out: Path, progress: bool = True) -> dict:
     pool = 5 * 2_000  # five rounds of 2,000 starts
     cfg = compose(
         [
@@ -94,7 +108,7 @@ def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
             f"task={task_name(args.env, dataset_quality(dataset)) or 'null'}",  # per-task H, lambda
             f"seed={args.seed}",
             f"precision={args.precision}",
-            "progress=true",
+            f"progress={str(progress).lower()}",
             "trainer.rollout_batch_size=2000",
             f"trainer.model_pool_size={pool}",
             f"trainer.batch_size={args.batch_size if algo == 'maple' else 256}",
@@ -112,6 +126,45 @@ def run_algo(algo: str, args, dataset, model, out: Path) -> dict:
     summary["H"] = trainer.config.horizon
     summary["lambda"] = trainer.model_env.penalty_coef
     return summary
+
+
+def _run_in_child(algo: str, args, dataset_path: str, model, out: str, queue) -> None:
+    """A second process's run (one torch thread, no progress bar): its summary or its error."""
+    torch.set_num_threads(args.threads)
+    try:
+        with tqdm_logging(quiet_torchrl=True):
+            summary = run_algo(algo, args, read_d4rl(dataset_path), model, Path(out), False)
+        queue.put((algo, summary, None))
+    except BaseException as err:  # reported by the parent
+        queue.put((algo, None, f"{type(err).__name__}: {err}"))
+
+
+def run_algos(args, dataset, model, out: Path, dataset_path: Path) -> dict:
+    """Every algorithm of ``args.algos``; with ``--parallel``, the non-MAPLE ones (MOPO) in a
+    second process while MAPLE trains here with its progress bar (2 cores: twice the updates)."""
+    algos = list(args.algos)
+    side = [a for a in algos if a != "maple"] if args.parallel and "maple" in algos else []
+    ctx = multiprocessing.get_context("spawn")
+    queue, children = ctx.Queue(), []
+    for algo in side:
+        print(f"[demo] {algo.upper()} trains in a second process (log: {out / algo / 'logs'})")
+        child = ctx.Process(
+            target=_run_in_child,
+            args=(algo, args, str(dataset_path), model, str(out), queue),
+            daemon=True,
+        )
+        child.start()
+        children.append(child)
+    summaries = {a: run_algo(a, args, dataset, model, out) for a in algos if a not in side}
+    for _ in children:
+        algo, summary, error = queue.get()
+        if error is not None:
+            raise RuntimeError(f"the {algo.upper()} process failed: {error}")
+        summaries[algo] = summary
+        print(f"[demo] {algo.upper()} done: last score {summary['last_normalized_score']:.2f}")
+    for child in children:
+        child.join()
+    return {a: summaries[a] for a in algos}
 
 
 def plot(summaries: dict, behaviour_score: float | None, path: Path, env_id: str) -> None:
@@ -154,7 +207,7 @@ def main(argv=None) -> dict:
             f"precision={args.precision}",
             f"world_model.num_members={args.members}",
             f"world_model.num_elites={max(1, int(args.members / 7 * 5))}",
-            "world_model.max_seconds=150",
+            f"world_model.max_seconds={args.wm_seconds}",
         ]
     ).world_model
     model, report = make_world_model(wm_cfg, dataset, out, seed=args.seed)
@@ -162,7 +215,7 @@ def main(argv=None) -> dict:
         f"[demo] world model: {args.members} members, holdout MSE (elites) "
         f"{report.get('holdout_mse_elites', float('nan')):.4f}, {report.get('epochs')} epochs"
     )
-    summaries = {algo: run_algo(algo, args, dataset, model, out) for algo in args.algos}
+    summaries = run_algos(args, dataset, model, out, out / name)
     behaviour = dataset.stats.return_mean
     behaviour_score = safe_normalized_score(behaviour, args.env)
     plot(summaries, behaviour_score, out / "learning_curves.png", args.env)
