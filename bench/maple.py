@@ -7,9 +7,10 @@
   m = 20 ensemble (4 x 200, penalty over all members).
 
 Both run twice in the same process, alternately: ``"fp32"`` is the reference (float32, the
-critics vmapped by TorchRL as before), ``"fast"`` the default (``precision="bf16"``, the two
-critics as one batched network). Times are the process CPU time on one thread (the machine is
-shared; the wall clock measures the neighbours), the best of ``--repeats`` alternations.
+critics vmapped by TorchRL and torch's default Adam, as before), ``"fast"`` the default
+(``precision="bf16"``, the two critics as one batched network, the trainer's fused Adam). Times
+are the process CPU time on one thread (the machine is shared; the wall clock measures the
+neighbours), the best of ``--repeats`` alternations.
 ``precision_error`` runs the same start states, members, weights and noise through both
 precisions. ``epoch_estimate_s`` = 1000 updates + one round (MAPLE-200: m = 200, H = 20, its
 round measured on ``--starts-200`` starts and scaled to 50,000).
@@ -35,6 +36,7 @@ from torchrl_maple.io import to_strict_json
 from torchrl_maple.modules import GaussianEnsemble
 from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.precision import DEFAULT_PRECISION
+from torchrl_maple.trainers.world_model import make_adam
 
 DO, DA = 17, 6
 FAST = DEFAULT_PRECISION
@@ -69,9 +71,11 @@ def fake_segments(b: int, t: int) -> TensorDict:
     )
 
 
-def grad_stepper(loss):
+def grad_stepper(loss, fused: bool = True):
+    """One update as the trainer runs it: ``fused`` Adam (``make_adam``, the trainer's optimizer;
+    ``False``: torch's default foreach Adam, the optimizer of the pre-speed code)."""
     params = [p for g in loss.parameter_groups().values() for p in g]
-    opt = torch.optim.Adam(params, lr=3e-4)
+    opt = make_adam(params, 3e-4) if fused else torch.optim.Adam(params, lr=3e-4)
     updater = loss.make_target_updater(5e-3)
 
     def step(batch):
@@ -137,7 +141,7 @@ def relative_error(a: torch.Tensor, b: torch.Tensor) -> float:
 def bench_updates(steps: int, repeats: int) -> dict:
     batch = fake_segments(256, 10)
     paths = {
-        "fp32": grad_stepper(make_loss(True, "fp32", reference=True)),
+        "fp32": grad_stepper(make_loss(True, "fp32", reference=True), fused=False),
         "fast": grad_stepper(make_loss(True, FAST)),
     }
     best = {k: (float("inf"), float("inf")) for k in paths}
@@ -149,7 +153,9 @@ def bench_updates(steps: int, repeats: int) -> dict:
     fast = summed_loss(make_loss(True, FAST), batch)
     flat = fake_segments(256, 1)
     mopo = {
-        "fp32": time_steps(grad_stepper(make_loss(False, "fp32", reference=True)), flat, steps),
+        "fp32": time_steps(
+            grad_stepper(make_loss(False, "fp32", reference=True), fused=False), flat, steps
+        ),
         "fast": time_steps(grad_stepper(make_loss(False, FAST)), flat, steps),
     }
     return {"best": best, "loss_rel": abs(fast - ref) / max(abs(ref), 1e-12), "mopo": mopo}
