@@ -29,7 +29,7 @@ from torchrl_maple.behavior.manifest import (
     publish_run,
 )
 from torchrl_maple.behavior.report import plot_learning_curves
-from torchrl_maple.cli import make_logger, recipe
+from torchrl_maple.cli import check_behavior, make_logger, recipe
 from torchrl_maple.data import resolve_gym_id
 from torchrl_maple.errors import ConfigError, UnknownNameError
 from torchrl_maple.io import atomic_write_json
@@ -55,6 +55,7 @@ def _result_from_run_dir(run_dir: Path) -> dict:
 
 @recipe("behavior")
 def main(cfg: DictConfig) -> dict:
+    check_behavior(cfg)  # seed, the sac section, switches: before any env step
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     run_dir = Path(cfg.run_dir) if cfg.run_dir is not None else out / "run"

@@ -26,14 +26,14 @@ from tqdm import tqdm
 from torchrl_maple.baselines import resolve_budget
 from torchrl_maple.baselines.sweep import (
     Job,
-    check_sweep,
     dataset_path,
     execute,
     parse_task,
     run_jobs,
     world_model_jobs,
 )
-from torchrl_maple.cli import recipe
+from torchrl_maple.cli import check_benchmark, recipe
+from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
 
 RECIPES = Path(__file__).resolve().parent
@@ -97,7 +97,7 @@ def run_one(cfg: DictConfig) -> dict:
 
 
 def plan_and_run(cfg: DictConfig) -> dict:
-    check_sweep(list(cfg.tasks), list(cfg.algos), list(cfg.seeds))
+    check_benchmark(cfg)  # tasks, algos, seeds (non-empty, no repeats), n_jobs, sizes
     budget = OmegaConf.to_container(cfg.budget, resolve=True)
     for algo in cfg.algos:
         resolve_budget(budget, algo)  # a clear error for a bad budget before any work
@@ -156,7 +156,7 @@ def main(cfg: DictConfig) -> dict:
     if cfg.stage == "job":
         return run_one(cfg)
     if cfg.stage != "plan":
-        raise ValueError(f"stage={cfg.stage!r} is internal: leave it out")
+        raise ConfigError("stage", cfg.stage, "is internal (plan or job)", "leave stage out")
     return plan_and_run(cfg)
 
 

@@ -31,6 +31,7 @@ from pathlib import Path
 import torch
 
 from torchrl_maple.cli import (
+    check_demo_args,
     dataset_quality,
     make_logger,
     make_trainer,
@@ -196,6 +197,7 @@ def plot(summaries: dict, behaviour_score: float | None, path: Path, env_id: str
 @user_errors
 def main(argv=None) -> dict:
     args = parse_args(argv)
+    check_demo_args(args)  # counts >= 1, a known env: before any collection
     torch.set_num_threads(args.threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -19,8 +19,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_maple.cli import recipe
-from torchrl_maple.deploy import load_policy
+from torchrl_maple.cli import check_evaluate, load_run, recipe
 from torchrl_maple.deploy.evaluate import evaluate_deployed
 from torchrl_maple.deploy.table5 import run_table5, table5_markdown
 from torchrl_maple.envs.perturb import parse_perturbation, perturbation_name
@@ -34,10 +33,8 @@ def _plain(value):
 
 
 def evaluate_one(cfg: DictConfig) -> dict:
-    if not cfg.run_dir:
-        raise ValueError("pass run_dir=DIR (a run directory or checkpoint), or suite=table5")
     perturb = parse_perturbation(_plain(cfg.perturb))  # checked before loading anything
-    policy = load_policy(cfg.run_dir)
+    policy = load_run(cfg.run_dir)
     result = evaluate_deployed(
         policy,
         cfg.env_id,
@@ -65,11 +62,7 @@ def evaluate_one(cfg: DictConfig) -> dict:
 
 
 def evaluate_suite(cfg: DictConfig) -> dict:
-    if cfg.suite != "table5":
-        raise ValueError(f"unknown suite {cfg.suite!r}; the only suite is table5")
-    runs = list(_plain(cfg.runs) or ([cfg.run_dir] if cfg.run_dir else []))
-    if not runs:
-        raise ValueError("suite=table5 needs runs=[DIR1,DIR2,...] (run directories)")
+    runs = list(_plain(cfg.runs) or [cfg.run_dir])  # check_evaluate: known suite, runs exist
     rows = run_table5(
         runs,
         episodes=int(cfg.episodes),
@@ -89,6 +82,7 @@ def evaluate_suite(cfg: DictConfig) -> dict:
 
 @recipe("evaluate")
 def main(cfg: DictConfig) -> dict:
+    check_evaluate(cfg)  # run dirs, perturbation, counts: before any policy is loaded
     torch.set_num_threads(int(cfg.threads))
     return evaluate_suite(cfg) if cfg.suite else evaluate_one(cfg)
 

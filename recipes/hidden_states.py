@@ -19,11 +19,11 @@ import torch
 from omegaconf import DictConfig
 
 from torchrl_maple import keys as K
-from torchrl_maple.cli import recipe
+from torchrl_maple.cli import check_hidden_states, load_run, recipe
 from torchrl_maple.data import read_d4rl
-from torchrl_maple.deploy import load_policy
 from torchrl_maple.deploy.hidden_states import context_statistics, rollout_contexts
 from torchrl_maple.envs import default_clip_bounds
+from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
 from torchrl_maple.trainers.maple import offline_hidden_states
 from torchrl_maple.trainers.world_model_io import load_world_model
@@ -35,29 +35,33 @@ log = logging.getLogger(__name__)
 
 
 def _inputs(cfg: DictConfig):
-    if not cfg.run_dir:
-        raise ValueError("pass run_dir=DIR, a MAPLE run directory")
-    policy = load_policy(cfg.run_dir)
+    policy = load_run(cfg.run_dir)
     if policy.extractor is None:
-        raise ValueError(f"{cfg.run_dir} is a {policy.spec.algo} run: no context to visualise")
-    data_path = cfg.dataset or policy.spec.extra.get("dataset")
-    model_path = cfg.world_model or Path(policy.run_dir) / "world_model.pt"
+        raise ConfigError(
+            "run_dir",
+            cfg.run_dir,
+            f"a {policy.spec.algo} run: its policy has no context to visualise",
+            "pass the run directory of an algo=maple (or maple200) run",
+        )
+    data_path = cfg.dataset_path or policy.spec.extra.get("dataset")
+    model_path = cfg.world_model_path or Path(policy.run_dir) / "world_model.pt"
     if not data_path:
-        raise ValueError(f"{policy.run_dir} does not name its dataset: pass dataset=FILE")
+        raise ConfigError(
+            "dataset_path",
+            None,
+            f"the run {policy.run_dir} does not name its dataset",
+            "dataset_path=FILE",
+        )
     dataset = read_d4rl(data_path, env_id=policy.spec.env_id)
     return policy, dataset, load_world_model(model_path, dataset)
 
 
 def _members(model, count: int) -> torch.Tensor:
     order = model.elites.tolist() + [i for i in range(model.num_members) if i not in model.elites]
-    if count < 1:
-        raise ValueError(f"members must be >= 1, got {count}")
     return torch.tensor(order[: min(count, model.num_members)])
 
 
 def _starts(cfg: DictConfig, policy, dataset):
-    if cfg.start_hidden not in ("offline", "zero"):
-        raise ValueError(f"start_hidden must be offline or zero, got {cfg.start_hidden!r}")
     gen = torch.Generator().manual_seed(int(cfg.seed))
     idx = torch.randint(len(dataset), (int(cfg.num_states),), generator=gen)
     starts = dataset.data[idx].select(K.OBSERVATION, K.PREV_ACTION)
@@ -110,6 +114,7 @@ def _plot_pca(stats: dict, members: list[int], path: Path, title: str) -> None:
 
 @recipe("hidden_states")
 def main(cfg: DictConfig) -> dict:
+    check_hidden_states(cfg)  # counts, steps, files: before the run is loaded
     torch.set_num_threads(int(cfg.threads))
     policy, dataset, model = _inputs(cfg)
     members = _members(model, int(cfg.members))

@@ -5,7 +5,8 @@
     python recipes/maple.py dataset.path=FILE world_model.path=outputs/.../world_model.pt
     python recipes/maple.py dataset.path=FILE task=hopper-medium-replay  # per-task H, lambda
     python recipes/maple.py +experiment=smoke                      # < 1 min on 2 cores
-    python recipes/maple.py dataset.path=FILE budget=cpu           # smoke, paper; budget.updates=N
+    python recipes/maple.py dataset.path=FILE budget=cpu           # smoke, paper
+    python recipes/maple.py dataset.path=FILE budget.updates=N      # N updates as trainer.epochs
     python recipes/maple.py dataset.path=FILE resume=true hydra.run.dir=<the killed run's dir>
 
 Without ``world_model.path`` the ensemble is trained first (``recipes/train_world_model.py``'s
@@ -26,8 +27,10 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_maple.baselines import BASELINES, benchmark_summary, maple_schedule, resolve_budget
+from torchrl_maple.baselines import benchmark_summary
 from torchrl_maple.cli import (
+    apply_budget,
+    check_world_model_run,
     make_dataset,
     make_logger,
     make_trainer,
@@ -66,32 +69,9 @@ def validate_data(cfg: DictConfig, dataset, env_id: str, out: Path) -> None:
         check_resume_dir(cfg.get("checkpoint_dir") or out / "checkpoints", run_config, "maple")
 
 
-def apply_budget(cfg: DictConfig, overrides: list[str] = ()) -> DictConfig:
-    """Set epochs x steps per epoch = ``budget.updates`` and the budget's evaluation cadence,
-    batch, trainer / world-model / algo overrides; command-line ``a.b=v`` overrides still win."""
-    if cfg.algo.name in BASELINES:
-        raise ValueError(
-            f"algo={cfg.algo.name} is a model-free baseline: run recipes/offline.py "
-            f"algo={cfg.algo.name}"
-        )
-    if cfg.get("budget") is None:
-        return cfg
-    b = resolve_budget(OmegaConf.to_container(cfg.budget, resolve=True), cfg.algo.name)
-    steps = b["steps_per_epoch"] or int(cfg.trainer.steps_per_epoch)
-    trainer = {**b["trainer"], **maple_schedule(b["updates"], steps, b["eval_every"])}
-    for key in ("eval_episodes", "eval_max_steps", "batch_size"):
-        if b[key] is not None:
-            trainer[key] = b[key]
-    patch = {"trainer": trainer, "algo": b["algo"]}
-    if not cfg.world_model.get("path"):
-        patch["world_model"] = b["world_model"]
-    dotted = [o.lstrip("+~") for o in overrides if "." in o.split("=", 1)[0]]
-    dotted = [o for o in dotted if not o.startswith(("hydra.", "budget."))]
-    return OmegaConf.merge(cfg, patch, OmegaConf.from_dotlist(dotted))
-
-
 @recipe("maple", extra_groups=("experiment",))
 def main(cfg: DictConfig) -> dict:
+    check_world_model_run(cfg)  # run settings and dataset group, before the budget is applied
     cfg = apply_budget(cfg, list(HydraConfig.get().overrides.task))
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)

@@ -3,6 +3,7 @@ datasets, evaluation, loggers and budgets as MAPLE (docs/baselines.md).
 
     python recipes/offline.py algo=iql dataset.path=FILE [seed=S] [budget=cpu|smoke|paper]
     python recipes/offline.py algo=td3bc dataset.path=FILE budget.updates=20000 hydra.run.dir=DIR
+    python recipes/offline.py algo=bc dataset.path=FILE budget=none budget.updates=N  # eval at N
     python recipes/offline.py algo=cql dataset.path=FILE resume=true hydra.run.dir=<killed run>
 
 Writes into hydra's output directory: ``logs/`` (TorchRL logger, CSV by default),
@@ -28,17 +29,27 @@ from torchrl_maple.baselines import (
     make_baseline,
     resolve_budget,
 )
-from torchrl_maple.cli import make_dataset, make_logger, recipe, resolve_env_id, resolve_task
+from torchrl_maple.cli import (
+    check_offline,
+    make_dataset,
+    make_logger,
+    recipe,
+    resolve_env_id,
+    resolve_task,
+)
 from torchrl_maple.envs import env_action_bounds
+from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
 
 
 def check_algo(cfg: DictConfig) -> str:
     name = cfg.algo.name
     if name not in BASELINES or cfg.algo.get("kind") != "offline":
-        raise ValueError(
-            f"algo={name} is not a model-free baseline: recipes/offline.py runs "
-            f"algo={'|'.join(BASELINES)}; MAPLE and MOPO run through recipes/maple.py algo={name}"
+        raise ConfigError(
+            "algo",
+            name,
+            f"not a model-free baseline (recipes/offline.py runs {'|'.join(BASELINES)})",
+            f"run recipes/maple.py algo={name}, or pass algo=iql",
         )
     return name
 
@@ -79,6 +90,7 @@ def make_offline_trainer(cfg: DictConfig, dataset, env_id: str, out: Path, budge
 @recipe("offline")
 def main(cfg: DictConfig) -> dict:
     name = check_algo(cfg)
+    check_offline(cfg)  # every key before the dataset is read
     budget = resolve_budget(OmegaConf.to_container(cfg.budget, resolve=True), name)
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)

@@ -21,7 +21,13 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_maple.cli import make_dataset, make_logger, make_world_model, recipe
+from torchrl_maple.cli import (
+    check_world_model_run,
+    make_dataset,
+    make_logger,
+    make_world_model,
+    recipe,
+)
 from torchrl_maple.io import atomic_write_json
 from torchrl_maple.validation import (
     check_dataset_size,
@@ -32,6 +38,7 @@ from torchrl_maple.validation import (
 
 @recipe("train_world_model")
 def main(cfg: DictConfig) -> dict:
+    check_world_model_run(cfg)  # seed, threads, device, precision, the dataset group
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     wm_cfg = OmegaConf.to_container(cfg.world_model, resolve=True)

@@ -88,10 +88,14 @@ def test_maple_recipe_takes_the_budget(tmp_path):
 
 
 def test_bad_sweeps_fail_before_any_work():
-    with pytest.raises(ValueError, match="unknown task 'hopper-mediocre'"):
+    with pytest.raises(ValueError, match="tasks='hopper-mediocre': unknown task"):
         check_sweep(["hopper-mediocre"], ["bc"], [0])
-    with pytest.raises(ValueError, match="unknown algos"):
+    with pytest.raises(ValueError, match=r"algos=\['sac'\]: unknown \['sac'\]"):
         check_sweep(["hopper-medium"], ["sac"], [0])
+    with pytest.raises(ValueError, match="seeds=\\[0, 0\\]: names 0 more than once"):
+        check_sweep(["hopper-medium"], ["bc"], [0, 0])
+    with pytest.raises(ValueError, match="tasks=\\[\\]: must be a non-empty list"):
+        check_sweep([], ["bc"], [0])
     assert parse_task("walker2d-medium-replay") == ("walker2d", "medium-replay", "Walker2d-v5")
 
 

@@ -72,10 +72,13 @@ def number_in(
 
 
 def one_of(key: str, value, choices, *, optional: bool = False) -> None:
+    """``value`` is one of ``choices`` (an :class:`UnknownNameError` naming them otherwise)."""
     if optional and value is None:
         return
     if value not in choices:
-        raise UnknownNameError(key, value, f"unknown; choose one of {list(choices)}")
+        first = next((c for c in choices if c is not None), None)
+        fix = None if first is None else f"set {key}={first}"
+        raise UnknownNameError(key, value, f"unknown; choose one of {list(choices)}", fix)
 
 
 def _int_list(key: str, value) -> None:

@@ -6,8 +6,8 @@ defaults:
   - _self_
 run_dir: null          # a MAPLE run directory (checkpoint, world_model.pt, summary.json)
 out: null              # null: the run directory
-dataset: null          # null: the run's dataset (summary.json)
-world_model: null      # null: the run's world_model.pt
+dataset_path: null     # null: the run's dataset (summary.json); not `dataset=`, a config group
+world_model_path: null # null: the run's world_model.pt
 num_states: 10000      # start states drawn from the offline data
 members: 10            # ensemble members followed (the first elites)
 horizon: 10            # steps per rollout

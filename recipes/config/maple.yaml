@@ -8,7 +8,7 @@ defaults:
   - trainer: default
   - logger: csv
   - task: null                  # null: from the dataset's metadata (env id + quality)
-  - budget: null                # smoke | cpu | paper: gradient steps, evaluation (docs/baselines.md)
+  - budget: none                # none (trainer.*) | smoke | cpu | paper; budget.updates=N works with each
   - override hydra/output: recipe
   - override hydra/help: recipe
   - _self_

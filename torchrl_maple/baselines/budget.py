@@ -13,8 +13,11 @@ entry is looked up as its name (``mopo_loose``), its stem (``mopo``), then ``def
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping
+
+from torchrl_maple.errors import ConfigError
 
 PER_ALGO_KEYS = (
     "updates",
@@ -26,11 +29,22 @@ PER_ALGO_KEYS = (
 )
 
 
-def _entry(algos: Mapping, algo: str) -> dict:
+def _entry_key(algos: Mapping, algo: str) -> str | None:
+    """The entry of ``algo`` in ``algos``: its name, its stem, then ``default``."""
     for key in (algo, algo.split("_")[0], re.sub(r"\d+$", "", algo), "default"):
         if key in algos:
-            return dict(algos[key] or {})
-    raise ValueError(f"the budget has no entry for algo {algo!r} and no 'default' entry")
+            return key
+    return None
+
+
+def check_count(key: str, value) -> int | None:
+    """A count of the budget: ``None`` or a whole number ``>= 1`` (``2e4`` reads as 20000)."""
+    if value is None:
+        return None
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not number or not math.isfinite(value) or int(value) != value or value < 1:
+        raise ConfigError(key, value, "must be an integer >= 1", f"set {key}=<int> (or null)")
+    return int(value)
 
 
 def resolve_budget(budget: Mapping, algo: str) -> dict:
@@ -45,27 +59,48 @@ def resolve_budget(budget: Mapping, algo: str) -> dict:
         (300, 5, None)
     """
     algos = budget.get("algos") or {}
-    entry = {**dict(algos.get("default") or {}), **_entry(algos, algo)}
-    out = {key: entry.get(key) for key in PER_ALGO_KEYS}
-    for key in ("updates", "eval_episodes"):
-        if budget.get(key) is not None:
-            out[key] = budget[key]
-    if out["updates"] is None:
-        raise ValueError(
-            f"budget {budget.get('name')!r} sets no updates for {algo!r}: add budget.updates=N"
+    name = _entry_key(algos, algo)
+    if algos and name is None:
+        raise ConfigError(
+            "budget.algos",
+            sorted(algos),
+            f"budget={budget.get('name') or 'none'} has no entry for {algo!r} and no 'default'",
+            f"add budget.algos.default (or budget.algos.{algo})",
         )
-    for key in ("updates", "eval_every", "eval_episodes", "steps_per_epoch"):
-        value = out[key]
-        if value is not None and (int(value) != value or value < 1):
-            raise ValueError(f"budget.{key} must be a positive int, got {value!r} for {algo!r}")
-        out[key] = None if value is None else int(value)
-    out["eval_every"] = out["eval_every"] or out["updates"]
+    entry = {**dict(algos.get("default") or {}), **dict(algos.get(name) or {})} if algos else {}
+    out = {}
+    for key in PER_ALGO_KEYS:
+        top = key in ("updates", "eval_episodes") and budget.get(key) is not None
+        source = name if key in (algos.get(name) or {}) else "default"
+        where = f"budget.{key}" if top else f"budget.algos.{source}.{key}"
+        out[key] = check_count(where, budget[key] if top else entry.get(key))
+    if out["updates"] is None:
+        raise ConfigError(
+            "budget.updates",
+            None,
+            f"budget={budget.get('name') or 'none'} sets no gradient steps for algo {algo!r}",
+            "add budget.updates=N (or choose budget=smoke|cpu|paper)",
+        )
+    out["eval_every"] = min(out["eval_every"] or out["updates"], out["updates"])
+    _check_eval_period(out, algo)
     out["name"] = budget.get("name")
     out["trainer"] = dict(entry.get("trainer") or {})
     out["world_model"] = dict(entry.get("world_model") or {})
     out["algo"] = dict(entry.get("algo") or {})
     out["dataset_size"] = budget.get("dataset_size")
     return out
+
+
+def _check_eval_period(out: dict, algo: str) -> None:
+    """A baseline (no ``steps_per_epoch``) evaluates every ``eval_every`` of its ``updates``."""
+    updates, every = out["updates"], out["eval_every"]
+    if out["steps_per_epoch"] is None and updates % every:
+        raise ConfigError(
+            "budget.updates",
+            updates,
+            f"not a multiple of {algo}'s evaluation period eval_every={every}",
+            f"use a multiple such as budget.updates={max(updates // every, 1) * every}",
+        )
 
 
 def maple_schedule(updates: int, steps_per_epoch: int, eval_every: int) -> dict:
@@ -78,18 +113,22 @@ def maple_schedule(updates: int, steps_per_epoch: int, eval_every: int) -> dict:
         >>> maple_schedule(50000, 1000, 5000)
         {'epochs': 50, 'steps_per_epoch': 1000, 'eval_every': 5}
     """
-    if updates < 1 or steps_per_epoch < 1 or eval_every < 1:
-        raise ValueError(
-            f"need positive updates, steps_per_epoch, eval_every, got "
-            f"{updates}, {steps_per_epoch}, {eval_every}"
-        )
+    for key, value in (
+        ("budget.updates", updates),
+        ("trainer.steps_per_epoch", steps_per_epoch),
+        ("budget.eval_every", eval_every),
+    ):
+        check_count(key, value)
     if updates < steps_per_epoch:
         steps_per_epoch = updates
     if updates % steps_per_epoch:
         fit = updates // steps_per_epoch * steps_per_epoch
-        raise ValueError(
-            f"budget.updates={updates} is not a multiple of the {steps_per_epoch} steps per "
-            f"epoch of MAPLE/MOPO: use a multiple such as {fit}"
+        raise ConfigError(
+            "budget.updates",
+            updates,
+            f"not a multiple of the {steps_per_epoch} steps per epoch of MAPLE/MOPO",
+            f"use a multiple such as budget.updates={fit or steps_per_epoch} (or set "
+            "trainer.steps_per_epoch to a divisor of it)",
         )
     return {
         "epochs": updates // steps_per_epoch,

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from torchrl_maple.baselines.losses import BASELINES
 from torchrl_maple.data import resolve_gym_id
+from torchrl_maple.errors import UnknownNameError
 
 MODEL_BASED = {"maple": "maple", "mopo_loose": "maple", "mopo": "mopo"}
 """Model-based algo -> its ensemble setting (the ``world_model`` config it trains)."""
@@ -54,24 +55,26 @@ def parse_task(task: str) -> tuple[str, str, str]:
     """``"hopper-medium-replay"`` -> ``("hopper", "medium-replay", "Hopper-v5")``."""
     family, _, quality = str(task).partition("-")
     if family not in FAMILIES or quality not in QUALITIES:
-        raise ValueError(
-            f"unknown task {task!r}: write <family>-<quality> with family in {FAMILIES} and "
-            f"quality in {QUALITIES}, e.g. hopper-medium"
+        raise UnknownNameError(
+            "tasks",
+            task,
+            f"unknown task: write <family>-<quality> with family in {list(FAMILIES)} and "
+            f"quality in {list(QUALITIES)}",
+            "tasks=[hopper-medium] (for example)",
         )
     return family, quality, resolve_gym_id(family)
 
 
 def check_sweep(tasks, algos, seeds) -> None:
-    """One clear error for a bad sweep, before anything runs."""
+    """One clear error for a bad sweep, before anything runs: each of ``tasks``, ``algos`` and
+    ``seeds`` a non-empty list without repeats of known tasks, known algos, ints >= 0."""
+    from torchrl_maple.settings import int_list, name_list
+
+    name_list("tasks", tasks, example="tasks=[halfcheetah-medium,hopper-medium]")
     for task in tasks:
         parse_task(task)
-    bad = [a for a in algos if a not in ALGOS]
-    if bad:
-        raise ValueError(f"unknown algos {bad}: choose from {list(ALGOS)}")
-    if not tasks or not algos or not seeds:
-        raise ValueError("tasks, algos and seeds must each name at least one entry")
-    if any(int(s) != s or s < 0 for s in seeds):
-        raise ValueError(f"seeds must be non-negative ints, got {list(seeds)}")
+    name_list("algos", algos, ALGOS)
+    int_list("seeds", seeds, minimum=0)
 
 
 def dataset_path(dataset_dir: str | os.PathLike, task: str) -> Path:

@@ -58,7 +58,10 @@ def check_collect_request(env_id: str, quality: str, size: int, root=SNAPSHOT_DI
     """
     if quality not in QUALITIES:
         raise UnknownNameError(
-            "quality", quality, f"unknown quality; choose one of {list(QUALITIES)}"
+            "quality",
+            quality,
+            f"unknown quality; choose one of {list(QUALITIES)}",
+            f"quality={QUALITIES[0]}",
         )
     if resolve_gym_id(env_id) != env_id:
         raise UnknownNameError("env", env_id, "not a gymnasium id", f"env={resolve_gym_id(env_id)}")

@@ -6,6 +6,19 @@ factories here instead of importing each other through ``sys.path``.
 """
 
 from torchrl_maple.cli.app import recipe, recipe_groups
+from torchrl_maple.cli.budgets import apply_budget
+from torchrl_maple.cli.checks import (
+    check_behavior,
+    check_benchmark,
+    check_collect,
+    check_demo_args,
+    check_evaluate,
+    check_hidden_states,
+    check_offline,
+    check_treasure,
+    check_world_model_run,
+    load_run,
+)
 from torchrl_maple.cli.errors import user_errors
 from torchrl_maple.cli.factories import (
     make_dataset,
@@ -21,6 +34,17 @@ from torchrl_maple.cli.tasks import dataset_quality, resolve_task, task_name
 __all__ = [
     "recipe",
     "recipe_groups",
+    "apply_budget",
+    "check_behavior",
+    "check_benchmark",
+    "check_collect",
+    "check_demo_args",
+    "check_evaluate",
+    "check_hidden_states",
+    "check_offline",
+    "check_treasure",
+    "check_world_model_run",
+    "load_run",
     "user_errors",
     "make_dataset",
     "make_loss",

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_maple.cli.errors import user_errors
+from torchrl_maple.cli.errors import EXIT_USER_ERROR, user_errors
 from torchrl_maple.cli.loggers import MissingExtraError, require_logger
 from torchrl_maple.console import tqdm_logging
 
@@ -81,7 +81,8 @@ def recipe(
             try:
                 _check_start_up(cfg)
             except MissingExtraError as err:
-                sys.exit(f"error: {err}")
+                sys.stderr.write(f"error: {err}\n")
+                raise SystemExit(EXIT_USER_ERROR) from None
             with tqdm_logging(quiet_torchrl=True):
                 return user_errors(fn)(cfg)
 

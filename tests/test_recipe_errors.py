@@ -1,0 +1,273 @@
+"""Every recipe rejects a bad value of each user-facing key with one clear error, fast.
+
+Each case runs a recipe's ``main`` on a command line with one bad key (in one driver process,
+``tests/recipe_error_driver.py``, so that torch and hydra are imported once) and checks the
+brief's contract: exit status 2, one ``error: <key>=<value>: <problem>. Fix: <what to write>``
+line naming the key, no traceback, and within seconds (before any collection or training).
+The budget tests check ``budget.updates`` / ``budget.eval_episodes`` without a budget group.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+D = "dataset.path={data}"
+
+# (id, recipe, args, the text the error line must start with after "error: ")
+CASES = [
+    # recipes/maple.py
+    ("maple-budget-updates-negative", "maple", [D, "budget.updates=-5"], "budget.updates=-5"),
+    ("maple-budget-updates-nan", "maple", [D, "budget.updates=nan"], "budget.updates=nan"),
+    ("maple-budget-not-multiple", "maple", [D, "budget.updates=1500"], "budget.updates=1500"),
+    (
+        "maple-budget-episodes-zero",
+        "maple",
+        [D, "budget.eval_episodes=0"],
+        "budget.eval_episodes=0",
+    ),
+    (
+        "maple-budget-conflict",
+        "maple",
+        [D, "budget.updates=3000", "trainer.epochs=2"],
+        "trainer.epochs=2",
+    ),
+    ("maple-seed-str", "maple", [D, "seed=abc"], "seed='abc'"),
+    ("maple-seed-negative", "maple", [D, "seed=-1"], "seed=-1"),
+    ("maple-threads-zero", "maple", [D, "threads=0"], "threads=0"),
+    ("maple-device", "maple", [D, "device=gpu"], "device='gpu'"),
+    ("maple-device-index", "maple", [D, "device=cuda:99"], "device='cuda:99'"),
+    ("maple-precision", "maple", [D, "precision=fp16"], "precision='fp16'"),
+    ("maple-progress-bool", "maple", [D, "progress=maybe"], "progress='maybe'"),
+    ("maple-trainer-nan", "maple", [D, "trainer.lr=nan"], "trainer.lr=nan"),
+    ("maple-trainer-inf", "maple", [D, "trainer.gamma=inf"], "trainer.gamma=inf"),
+    ("maple-epochs-zero", "maple", [D, "trainer.epochs=0"], "trainer.epochs=0"),
+    ("maple-members-zero", "maple", [D, "world_model.num_members=0"], "world_model.num_members=0"),
+    ("maple-env-id", "maple", [D, "env_id=NoSuch-v0"], "env_id='NoSuch-v0'"),
+    ("maple-baseline-algo", "maple", [D, "algo=iql"], "algo='iql'"),
+    ("maple-missing-file", "maple", ["dataset.path={missing}"], "{missing}"),
+    ("maple-not-hdf5", "maple", ["dataset.path={bad}"], "{bad}"),
+    ("maple-folder", "maple", ["dataset.path={empty}"], "dataset.path='{empty}'"),
+    (
+        "maple-generate-size",
+        "maple",
+        ["dataset.generate_env=HalfCheetah-v5", "dataset.generate_size=-3"],
+        "dataset.generate_size=-3",
+    ),
+    ("maple-world-model-file", "maple", [D, "world_model.path={bad}"], "{bad}"),
+    # recipes/offline.py
+    ("offline-updates-negative", "offline", [D, "budget.updates=-5"], "budget.updates=-5"),
+    ("offline-episodes-zero", "offline", [D, "budget.eval_episodes=0"], "budget.eval_episodes=0"),
+    ("offline-updates-float", "offline", [D, "budget.updates=2.5"], "budget.updates=2.5"),
+    ("offline-not-multiple", "offline", [D, "budget.updates=12345"], "budget.updates=12345"),
+    ("offline-none-budget", "offline", [D, "budget=none"], "budget.updates=None"),
+    (
+        "offline-entry-zero",
+        "offline",
+        [D, "budget=smoke", "budget.algos.default.eval_every=0"],
+        "budget.algos.default.eval_every=0",
+    ),
+    ("offline-seed-str", "offline", [D, "seed=abc"], "seed='abc'"),
+    ("offline-threads", "offline", [D, "threads=0"], "threads=0"),
+    ("offline-algo", "offline", [D, "algo=maple"], "algo='maple'"),
+    ("offline-batch", "offline", [D, "batch_size=0"], "batch_size=0"),
+    ("offline-eval-steps", "offline", [D, "eval_max_steps=-1"], "eval_max_steps=-1"),
+    ("offline-hparam-nan", "offline", [D, "algo.hparams.expectile=nan"], "algo.hparams.expectile"),
+    ("offline-hparam-list", "offline", [D, "algo.hparams.hidden=[]"], "algo.hparams.hidden=[]"),
+    ("offline-hparam-bool", "offline", [D, "algo.hparams.actor_cosine_schedule=2"], "algo.hparams"),
+    ("offline-env-id", "offline", [D, "env_id=NoSuch-v0"], "env_id='NoSuch-v0'"),
+    # recipes/benchmark.py
+    ("bench-tasks-empty", "benchmark", ["tasks=[]"], "tasks=[]"),
+    ("bench-task-unknown", "benchmark", ["tasks=[nope-medium]"], "tasks='nope-medium'"),
+    ("bench-tasks-repeat", "benchmark", ["tasks=[hopper-medium,hopper-medium]"], "tasks=["),
+    ("bench-algo-unknown", "benchmark", ["algos=[bogus]"], "algos=['bogus']"),
+    ("bench-algos-empty", "benchmark", ["algos=[]"], "algos=[]"),
+    ("bench-algos-repeat", "benchmark", ["algos=[iql,iql]"], "algos=['iql', 'iql']"),
+    ("bench-seeds-empty", "benchmark", ["seeds=[]"], "seeds=[]"),
+    ("bench-seeds-repeat", "benchmark", ["seeds=[0,0]"], "seeds=[0, 0]"),
+    ("bench-seeds-negative", "benchmark", ["seeds=[-1]"], "seeds=[-1]"),
+    ("bench-n-jobs", "benchmark", ["n_jobs=0"], "n_jobs=0"),
+    ("bench-dataset-size", "benchmark", ["dataset_size=-1"], "dataset_size=-1"),
+    ("bench-report", "benchmark", ["report=maybe"], "report='maybe'"),
+    ("bench-budget", "benchmark", ["budget.updates=-1"], "budget.updates=-1"),
+    ("bench-root-file", "benchmark", ["root={bad}"], "root='{bad}'"),
+    ("bench-stage", "benchmark", ["stage=foo"], "stage='foo'"),
+    # recipes/evaluate.py
+    ("eval-no-run", "evaluate", ["run_dir=null"], "run_dir=None"),
+    ("eval-missing-run", "evaluate", ["run_dir={missing}"], "run_dir='{missing}'"),
+    ("eval-no-checkpoint", "evaluate", ["run_dir={empty}"], "run_dir='{empty}'"),
+    ("eval-not-checkpoint", "evaluate", ["run_dir={bad}"], "run_dir='{bad}'"),
+    ("eval-perturb-factor", "evaluate", ["run_dir={run}", "perturb=gravity:abc"], "perturb="),
+    ("eval-perturb-field", "evaluate", ["run_dir={run}", "perturb=wind:2"], "perturb='wind:2'"),
+    ("eval-perturb-negative", "evaluate", ["run_dir={run}", "perturb=mass:-1"], "perturb="),
+    ("eval-episodes", "evaluate", ["run_dir={run}", "episodes=0"], "episodes=0"),
+    ("eval-max-steps", "evaluate", ["run_dir={run}", "max_steps=0"], "max_steps=0"),
+    ("eval-seed", "evaluate", ["run_dir={run}", "seed=-1"], "seed=-1"),
+    ("eval-env", "evaluate", ["run_dir={run}", "env_id=NoSuch-v0"], "env_id='NoSuch-v0'"),
+    ("eval-suite", "evaluate", ["suite=bogus"], "suite='bogus'"),
+    ("eval-suite-no-runs", "evaluate", ["suite=table5"], "runs=[]"),
+    ("eval-deterministic", "evaluate", ["run_dir={run}", "deterministic=maybe"], "deterministic="),
+    # recipes/hidden_states.py
+    ("hidden-no-run", "hidden_states", ["run_dir=null"], "run_dir=None"),
+    ("hidden-no-checkpoint", "hidden_states", ["run_dir={empty}"], "run_dir='{empty}'"),
+    ("hidden-num-states", "hidden_states", ["run_dir={run}", "num_states=0"], "num_states=0"),
+    ("hidden-members", "hidden_states", ["run_dir={run}", "members=0"], "members=0"),
+    ("hidden-horizon", "hidden_states", ["run_dir={run}", "horizon=0"], "horizon=0"),
+    ("hidden-pca-empty", "hidden_states", ["run_dir={run}", "pca_steps=[]"], "pca_steps=[]"),
+    ("hidden-pca-range", "hidden_states", ["run_dir={run}", "pca_steps=[11]"], "pca_steps=[11]"),
+    ("hidden-start", "hidden_states", ["run_dir={run}", "start_hidden=foo"], "start_hidden='foo'"),
+    (
+        "hidden-dataset",
+        "hidden_states",
+        ["run_dir={run}", "dataset_path={missing}"],
+        "dataset_path=",
+    ),
+    # recipes/collect.py
+    ("collect-env", "collect", ["env=NoSuch-v0"], "env='NoSuch-v0'"),
+    ("collect-quality", "collect", ["quality=bogus"], "quality='bogus'"),
+    ("collect-size-zero", "collect", ["size=0"], "size=0"),
+    ("collect-size-str", "collect", ["size=abc"], "size='abc'"),
+    ("collect-seed", "collect", ["seed=-1"], "seed=-1"),
+    ("collect-suite", "collect", ["suite=bogus"], "suite='bogus'"),
+    ("collect-suite-envs", "collect", ["suite=mujoco", "suite_envs=[]"], "suite_envs=[]"),
+    ("collect-snapshots", "collect", ["snapshot_root={missing}"], "snapshot_root="),
+    ("collect-overwrite", "collect", ["out={data}"], "out='{data}'"),
+    # recipes/train_world_model.py
+    ("twm-members", "train_world_model", [D, "world_model.num_members=0"], "world_model.num_"),
+    ("twm-lr", "train_world_model", [D, "world_model.lr=nan"], "world_model.lr=nan"),
+    ("twm-seed", "train_world_model", [D, "seed=-1"], "seed=-1"),
+    ("twm-device", "train_world_model", [D, "device=gpu"], "device='gpu'"),
+    ("twm-precision", "train_world_model", [D, "precision=fp16"], "precision='fp16'"),
+    ("twm-not-hdf5", "train_world_model", ["dataset.path={bad}"], "{bad}"),
+    # recipes/behavior.py
+    ("behavior-env", "behavior", ["env=NoSuch-v0"], "env='NoSuch-v0'"),
+    ("behavior-steps", "behavior", ["sac.total_steps=0"], "sac.total_steps=0"),
+    ("behavior-lr", "behavior", ["sac.lr=nan"], "sac.lr=nan"),
+    ("behavior-hidden", "behavior", ["sac.hidden=[]"], "sac.hidden=[]"),
+    ("behavior-seed", "behavior", ["seed=-1"], "seed=-1"),
+    ("behavior-target", "behavior", ["medium_target=nan"], "medium_target=nan"),
+    ("behavior-run-dir", "behavior", ["train=false", "run_dir={missing}"], "run_dir="),
+    # recipes/treasure.py
+    ("treasure-seed", "treasure", ["seed=-1"], "seed=-1"),
+    ("treasure-probs-len", "treasure", ["world_probs=[0.5,0.5]"], "world_probs=[0.5, 0.5]"),
+    ("treasure-probs-neg", "treasure", ["world_probs=[1,-1,1]"], "world_probs=-1"),
+    ("treasure-horizon", "treasure", ["env.horizon=0"], "env.horizon=0"),
+    ("treasure-reward", "treasure", ["env.ghost_reward=abc"], "env.ghost_reward='abc'"),
+    ("treasure-envs", "treasure", ["ppo.num_envs=0"], "ppo.num_envs=0"),
+    ("treasure-lr", "treasure", ["ppo.lr=nan"], "ppo.lr=nan"),
+    ("treasure-minibatches", "treasure", ["ppo.minibatches=1000"], "ppo.minibatches=1000"),
+    ("treasure-iterations", "treasure", ["adaptable.iterations=0"], "adaptable.iterations=0"),
+    ("treasure-cells", "treasure", ["adaptable.num_cells=[]"], "adaptable.num_cells=[]"),
+    ("treasure-eval", "treasure", ["eval.every=0"], "eval.every=0"),
+    # recipes/demo.py (argparse flags)
+    ("demo-epochs", "demo", ["--epochs", "0", "--out", "{empty}"], "--epochs=0"),
+    ("demo-size", "demo", ["--size", "-1", "--out", "{empty}"], "--size=-1"),
+    ("demo-members", "demo", ["--members", "0", "--out", "{empty}"], "--members=0"),
+    ("demo-seed", "demo", ["--seed", "-1", "--out", "{empty}"], "--seed=-1"),
+    ("demo-env", "demo", ["--env", "NoSuch-v0", "--out", "{empty}"], "--env='NoSuch-v0'"),
+]
+SECONDS = 10.0
+"""Each error comes within this (in-process: torch and hydra already imported); a case that
+reached collection or training takes far longer."""
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    from torchrl_maple.data import collect_dataset
+
+    tmp = tmp_path_factory.mktemp("recipe_errors")
+    paths = {
+        "data": tmp / "hc.hdf5",
+        "bad": tmp / "not_hdf5.hdf5",
+        "missing": tmp / "missing.hdf5",
+        "empty": tmp / "empty_run",
+        "run": tmp / "run",
+    }
+    collect_dataset("HalfCheetah-v5", 200, seed=0, path=paths["data"], progress=False)
+    paths["bad"].write_text("not an HDF5 file\n")
+    paths["empty"].mkdir()
+    (paths["run"] / "checkpoints").mkdir(parents=True)
+    (paths["run"] / "checkpoints" / "checkpoint.pt").write_text("a checkpoint is read last\n")
+    fill = {k: str(v) for k, v in paths.items()}
+    cases = [(cid, name, [a.format(**fill) for a in args]) for cid, name, args, _ in CASES]
+    (tmp / "cases.json").write_text(json.dumps(cases))
+    cmd = [sys.executable, str(ROOT / "tests" / "recipe_error_driver.py")]
+    cmd += [str(tmp / "cases.json"), str(tmp / "out.json")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, cwd=tmp)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads((tmp / "out.json").read_text()), fill
+
+
+@pytest.mark.parametrize(("case_id", "expected"), [(c[0], c[3]) for c in CASES])
+def test_bad_input_is_one_clear_error(results, case_id, expected):
+    out, fill = results
+    r = out[case_id]
+    lines = [line for line in r["stderr"].splitlines() if line.startswith("error: ")]
+    assert r["code"] == 2, (r["code"], r["stderr"])
+    assert "Traceback" not in r["stderr"], r["stderr"]
+    assert len(lines) == 1, r["stderr"]
+    assert lines[0].startswith("error: " + expected.format(**fill)), lines[0]
+    assert "Fix: " in lines[0], lines[0]
+    assert r["seconds"] < SECONDS, r
+
+
+# --------------------------------------------------------------------------- budgets
+def _compose(config: str, *overrides: str):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
+        return compose(config, overrides=list(overrides))
+
+
+def _apply(*overrides: str):
+    from torchrl_maple.cli import apply_budget
+
+    return apply_budget(_compose("maple", *overrides), list(overrides))
+
+
+def test_maple_without_a_budget_keeps_the_trainer_config():
+    cfg = _apply("trainer.epochs=7", "trainer.eval_episodes=4")
+    assert cfg.budget.name is None
+    assert (cfg.trainer.epochs, cfg.trainer.steps_per_epoch) == (7, 1000)
+    assert (cfg.trainer.eval_every, cfg.trainer.eval_episodes) == (1, 4)
+
+
+def test_budget_updates_and_episodes_without_a_budget_group():
+    """``budget.updates=5000``: 5 epochs of the trainer's 1000 steps; 1500 with 500 steps per
+    epoch: 3 epochs; fewer updates than one epoch: one epoch of them."""
+    cfg = _apply("budget.updates=5000", "budget.eval_episodes=3")
+    assert (cfg.trainer.epochs, cfg.trainer.steps_per_epoch) == (5, 1000)
+    assert (cfg.trainer.eval_episodes, cfg.trainer.eval_every) == (3, 1)
+    cfg = _apply("budget.updates=1500", "trainer.steps_per_epoch=500", "trainer.eval_every=2")
+    assert (cfg.trainer.epochs, cfg.trainer.steps_per_epoch, cfg.trainer.eval_every) == (3, 500, 2)
+    cfg = _apply("budget.updates=40")
+    assert (cfg.trainer.epochs, cfg.trainer.steps_per_epoch) == (1, 40)
+
+
+def test_a_budget_group_divides_by_the_given_steps_per_epoch():
+    """``budget=cpu`` (40,000 updates of 1000 steps) with ``trainer.steps_per_epoch=500``: 80
+    epochs, so that the run still makes the budget's updates."""
+    cfg = _apply("budget=cpu", "trainer.steps_per_epoch=500")
+    assert (cfg.trainer.epochs, cfg.trainer.steps_per_epoch) == (80, 500)
+    cfg = _apply("budget=cpu", "trainer.eval_episodes=2")  # no conflict: the group sets 10
+    assert (cfg.trainer.epochs, cfg.trainer.eval_episodes) == (40, 2)
+
+
+def test_resolve_budget_errors_name_the_key():
+    from torchrl_maple.baselines import resolve_budget
+    from torchrl_maple.errors import ConfigError
+
+    cpu = {"name": "cpu", "algos": {"default": {"updates": 100, "eval_every": 50}}}
+    with pytest.raises(ConfigError, match=r"budget\.updates=0: must be an integer >= 1"):
+        resolve_budget({**cpu, "updates": 0}, "iql")
+    with pytest.raises(ConfigError, match=r"budget\.algos\.default\.eval_every=-1"):
+        resolve_budget({"algos": {"default": {"updates": 10, "eval_every": -1}}}, "bc")
+    with pytest.raises(ConfigError, match=r"budget\.updates=None: budget=none sets no gradient"):
+        resolve_budget({"name": None, "updates": None, "algos": {}}, "bc")
+    assert resolve_budget({"updates": 30, "algos": {}}, "bc")["eval_every"] == 30
+    assert resolve_budget({**cpu, "updates": 20}, "iql")["eval_every"] == 20

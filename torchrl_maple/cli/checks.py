@@ -1,0 +1,322 @@
+"""Each recipe's config checked first: one clear error (exit status 2) before any work.
+
+``recipes/<name>.py`` calls ``check_<name>(cfg)`` as its first line. Every user-facing key of
+the recipe is checked here (counts are integers ``>= 1``, seeds ``>= 0``, floats finite, names
+known, lists non-empty and without repeats, switches boolean, files present), so that a bad
+value ends in one :class:`~torchrl_maple.errors.ConfigError` line that names the key, its value
+and the fix, never in a traceback from deep inside a collection or a training run. Checks that
+need the data (dims, size, env) stay in :mod:`torchrl_maple.validation` and run once it is read.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_maple.errors import ConfigError, UnknownNameError
+from torchrl_maple.settings import (
+    check_bool,
+    check_run_settings,
+    check_seed,
+    int_list,
+    name_list,
+)
+from torchrl_maple.validation import number_in, one_of, positive_int
+
+__all__ = [
+    "check_behavior",
+    "check_benchmark",
+    "check_collect",
+    "check_dataset_config",
+    "check_demo_args",
+    "check_env_id",
+    "check_evaluate",
+    "check_hparams",
+    "check_hidden_states",
+    "check_offline",
+    "check_perturbation",
+    "check_treasure",
+    "check_world_model_run",
+    "load_run",
+]
+
+
+def _plain(cfg) -> dict:
+    return OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else dict(cfg)
+
+
+def check_env_id(key: str, value, *, optional: bool = True) -> None:
+    """``value`` is a gymnasium id (or an alias such as ``halfcheetah``) that can be made."""
+    from torchrl_maple.data import resolve_gym_id
+
+    if value is None and optional:
+        return
+    if not isinstance(value, str) or not value:
+        raise ConfigError(key, value, "must be a gymnasium id", f"{key}=HalfCheetah-v5")
+    try:
+        resolve_gym_id(value)
+    except (KeyError, ValueError) as err:
+        problem = err.problem if isinstance(err, ConfigError) else str(err).strip("'\"")
+        fix = "pass a registered gymnasium id such as HalfCheetah-v5, Hopper-v5 or Walker2d-v5"
+        raise UnknownNameError(key, value, problem, fix) from None
+
+
+def check_dataset_config(dataset: Mapping, prefix: str = "dataset") -> None:
+    """The ``dataset`` group: a path (an existing file, not a folder), the env of the data and
+    the uniform-random collection settings."""
+    path = dataset.get("path")
+    if path is not None and Path(str(path)).is_dir():
+        raise ConfigError(
+            f"{prefix}.path", path, "is a folder", "pass a D4RL-format .hdf5 file inside it"
+        )
+    check_env_id(f"{prefix}.env_id", dataset.get("env_id"))
+    check_env_id(f"{prefix}.generate_env", dataset.get("generate_env"))
+    check_bool(f"{prefix}.generate", dataset.get("generate", False))
+    positive_int(f"{prefix}.generate_size", dataset.get("generate_size", 1))
+    check_seed(f"{prefix}.generate_seed", dataset.get("generate_seed", 0))
+
+
+def check_world_model_run(cfg: DictConfig) -> None:
+    """``recipes/train_world_model.py`` and ``recipes/maple.py``: the run settings and the
+    dataset group (the sections are :func:`~torchrl_maple.validation.check_maple_config`'s)."""
+    plain = _plain(cfg)
+    check_run_settings(plain, ("progress", "resume", "allow_env_mismatch"))
+    check_env_id("env_id", plain.get("env_id"))
+    check_dataset_config(plain.get("dataset") or {})
+
+
+def check_offline(cfg: DictConfig) -> None:
+    """``recipes/offline.py``: run settings, dataset, batch, evaluation length, hparams."""
+    plain = _plain(cfg)
+    check_run_settings(plain)
+    check_env_id("env_id", plain.get("env_id"))
+    check_dataset_config(plain.get("dataset") or {})
+    positive_int("batch_size", plain.get("batch_size"))
+    positive_int("eval_max_steps", plain.get("eval_max_steps"), optional=True)
+    algo = plain.get("algo") or {}
+    check_hparams(str(algo.get("name")), algo.get("hparams") or {})
+
+
+def check_benchmark(cfg: DictConfig) -> None:
+    """``recipes/benchmark.py``: the sweep (tasks, algos, seeds), launcher jobs, dataset size."""
+    from torchrl_maple.baselines.sweep import check_sweep
+
+    plain = _plain(cfg)
+    check_sweep(plain.get("tasks"), plain.get("algos"), plain.get("seeds"))
+    positive_int("n_jobs", plain.get("n_jobs"))
+    positive_int("dataset_size", plain.get("dataset_size"), optional=True)
+    check_seed("dataset_seed", plain.get("dataset_seed"))
+    check_bool("report", plain.get("report"))
+    root = plain.get("root")
+    if not isinstance(root, str) or not root or Path(root).is_file():
+        raise ConfigError("root", root, "must be a folder for the sweep", "root=outputs/benchmark")
+
+
+def check_evaluate(cfg: DictConfig) -> None:
+    """``recipes/evaluate.py``: the run(s) to load, the perturbation, episodes, env."""
+    plain = _plain(cfg)
+    check_run_settings(plain, ("progress", "deterministic", "original"))
+    one_of("suite", plain.get("suite"), (None, "table5"))
+    positive_int("episodes", plain.get("episodes"))
+    positive_int("max_steps", plain.get("max_steps"), optional=True)
+    check_env_id("env_id", plain.get("env_id"))
+    check_perturbation("perturb", plain.get("perturb"))
+    if plain.get("suite"):
+        runs = plain.get("runs") or ([plain["run_dir"]] if plain.get("run_dir") else [])
+        if not runs:
+            raise ConfigError(
+                "runs", [], "suite=table5 needs run directories", "runs=[DIR1,DIR2,...]"
+            )
+        name_list("runs", runs, example="runs=[DIR1,DIR2]")
+        for i, run in enumerate(runs):
+            _run_dir(f"runs[{i}]", run, checkpoint=True)
+    else:
+        _run_dir("run_dir", plain.get("run_dir"), checkpoint=True)
+
+
+def check_perturbation(key: str, value) -> None:
+    """A changed-dynamics spec (``gravity:0.5``, ``[mass:1.5,friction:0.5]``) that parses."""
+    from torchrl_maple.envs.perturb import PERTURB_FIELDS, PerturbationError, parse_perturbation
+
+    try:
+        parse_perturbation(value)
+    except PerturbationError as err:
+        why = str(err).split(": ", 1)[-1].split("; write terms")[0]
+        raise ConfigError(
+            key,
+            value,
+            why,
+            f"write {key}=field:factor with field in ({', '.join(PERTURB_FIELDS)}) and a factor "
+            f"> 0, e.g. {key}=gravity:0.5 or {key}=[mass:1.5,friction:0.5]",
+        ) from None
+
+
+def _run_dir(key: str, value, *, checkpoint: bool = False) -> None:
+    """A run directory (or checkpoint file) that exists; with ``checkpoint``, a directory
+    holding a policy checkpoint."""
+    from torchrl_maple.deploy.spec import CHECKPOINT_NAMES
+
+    fix = f"pass {key}=DIR, the run directory of recipes/maple.py or recipes/offline.py"
+    if not value:
+        raise ConfigError(key, value, "no run given", fix)
+    path = Path(str(value))
+    if not path.exists():
+        raise ConfigError(key, value, "no such directory or file", fix)
+    if checkpoint and path.is_dir() and not any((path / n).is_file() for n in CHECKPOINT_NAMES):
+        raise ConfigError(
+            key,
+            value,
+            f"no policy checkpoint in it (looked for {', '.join(CHECKPOINT_NAMES)})",
+            fix + " that has written a checkpoint, or a checkpoint file",
+        )
+
+
+def load_run(run_dir, key: str = "run_dir"):
+    """The policy of a run (:func:`~torchrl_maple.deploy.load_policy`); a file that is not a
+    policy checkpoint, or one that does not fit its config, is an error naming ``key``."""
+    from torchrl_maple.deploy import load_policy
+    from torchrl_maple.deploy.spec import PolicyLoadError
+
+    try:
+        return load_policy(run_dir)
+    except PolicyLoadError as err:
+        fix = "pass a run directory of recipes/maple.py or recipes/offline.py, or its checkpoint"
+        raise ConfigError(key, run_dir, str(err), fix) from None
+
+
+def check_hidden_states(cfg: DictConfig) -> None:
+    """``recipes/hidden_states.py``: run, counts, steps to project, start states, files."""
+    plain = _plain(cfg)
+    check_run_settings(plain, ("deterministic",))
+    _run_dir("run_dir", plain.get("run_dir"), checkpoint=True)
+    for key in ("num_states", "members", "horizon"):
+        positive_int(key, plain.get(key))
+    int_list("pca_steps", plain.get("pca_steps"), minimum=1, maximum=plain["horizon"])
+    one_of("start_hidden", plain.get("start_hidden"), ("offline", "zero"))
+    for key in ("dataset_path", "world_model_path"):
+        if plain.get(key) is not None and not Path(str(plain[key])).is_file():
+            raise ConfigError(key, plain[key], "no such file", f"pass {key}=FILE or null")
+
+
+def check_collect(cfg: DictConfig) -> None:
+    """``recipes/collect.py``: size, seed, the suite's envs, switches (the env, quality and
+    snapshots are checked by ``plan_jobs``)."""
+    plain = _plain(cfg)
+    check_run_settings(plain, ("overwrite",))
+    positive_int("size", plain.get("size"))
+    if plain.get("suite") == "mujoco":
+        name_list("suite_envs", plain.get("suite_envs"), example="suite_envs=[Hopper-v5]")
+    root = plain.get("snapshot_root")
+    if root is not None and not Path(str(root)).is_dir():
+        raise ConfigError(
+            "snapshot_root", root, "no such folder", "pass a folder with manifest.json, or null"
+        )
+
+
+def _section(key: str, section: Mapping, ints: tuple = (), nonneg: tuple = ()) -> None:
+    """A section of numbers and lists of widths: each value finite (lists: ints >= 1), the
+    ``ints`` integers >= 1, the ``nonneg`` integers >= 0."""
+    for name, value in section.items():
+        if isinstance(value, list):
+            int_list(
+                f"{key}.{name}", value, minimum=1, unique=False, example=f"{key}.{name}=[64,64]"
+            )
+        else:
+            number_in(f"{key}.{name}", value)
+    for name in ints:
+        if name in section:
+            positive_int(f"{key}.{name}", section[name])
+    for name in nonneg:
+        if name in section:
+            positive_int(f"{key}.{name}", section[name], minimum=0)
+
+
+UNIT = ("gamma", "tau", "expectile")
+"""Hyper-parameters in ``(0, 1]``."""
+
+
+def check_hparams(algo: str, hparams: Mapping, prefix: str = "algo.hparams") -> None:
+    """A baseline's hyper-parameters, each of the type of its default (CORL's): switches
+    boolean, widths lists of ints >= 1, counts ints >= 1, rates finite and >= 0."""
+    from torchrl_maple.baselines.losses import DEFAULTS
+
+    defaults = DEFAULTS.get(algo, {})
+    for name, value in hparams.items():
+        key, default = f"{prefix}.{name}", defaults.get(name)
+        if name not in defaults:
+            one_of(f"{prefix}", name, sorted(defaults))
+        elif isinstance(default, bool):
+            check_bool(key, value)
+        elif isinstance(default, list):
+            int_list(key, value, minimum=1, unique=False, example=f"{key}=[256,256]")
+        elif isinstance(default, int):
+            positive_int(key, value)
+        elif name in UNIT:
+            number_in(key, value, 0.0, 1.0, open_low=True)
+        else:
+            number_in(key, value, 0.0)
+
+
+SAC_INTS = ("total_steps", "batch_size", "utd", "buffer_size", "eval_every", "eval_episodes")
+
+
+def check_behavior(cfg: DictConfig) -> None:
+    """``recipes/behavior.py``: seed, the ``sac`` section, the target and the switches."""
+    plain = _plain(cfg)
+    check_run_settings(plain, ("resume", "train", "publish"))
+    sac = plain.get("sac") or {}
+    _section("sac", sac, (*SAC_INTS, "checkpoint_every"), ("init_random_steps",))
+    for name in ("lr", "tau"):
+        number_in(f"sac.{name}", sac.get(name, 1e-3), 0.0, open_low=True)
+    number_in("sac.gamma", sac.get("gamma", 0.99), 0.0, 1.0, open_low=True)
+    number_in("medium_target", plain.get("medium_target"), optional=True)
+    positive_int("steps_after_target", plain.get("steps_after_target"), optional=True)
+    positive_int("n_replay", plain.get("n_replay", 1), minimum=0)
+    if not plain.get("train", True):
+        _run_dir("run_dir", plain.get("run_dir"))
+
+
+def check_treasure(cfg: DictConfig) -> None:
+    """``recipes/treasure.py``: seed, the world probabilities and every section's numbers."""
+    plain = _plain(cfg)
+    check_run_settings(plain, ())
+    probs = plain.get("world_probs")
+    if probs is not None:
+        bad = not isinstance(probs, list) or len(probs) != 3
+        for p in [] if bad else probs:
+            number_in("world_probs", p, 0.0)
+        if bad or sum(probs) <= 0:
+            raise ConfigError(
+                "world_probs", probs, "must be 3 probabilities (ghost, nothing, treasure)",
+                "world_probs=[0.2,0.3,0.5] or null (uniform)",
+            )  # fmt: skip
+    _section("env", plain.get("env") or {}, ("horizon",))
+    _section("ppo", plain.get("ppo") or {}, ("num_envs", "epochs", "minibatches"))
+    ppo = plain.get("ppo") or {}
+    if ppo.get("minibatches", 1) > ppo.get("num_envs", 1):
+        raise ConfigError(
+            "ppo.minibatches", ppo["minibatches"], f"exceeds ppo.num_envs={ppo['num_envs']}",
+            "use at most as many minibatches as envs",
+        )  # fmt: skip
+    number_in("ppo.lr", ppo.get("lr", 1e-3), 0.0, open_low=True)
+    number_in("ppo.gamma", ppo.get("gamma", 1.0), 0.0, 1.0, open_low=True)
+    number_in("ppo.lmbda", ppo.get("lmbda", 0.95), 0.0, 1.0)
+    _section(
+        "adaptable", plain.get("adaptable") or {}, ("iterations", "hidden_size", "context_dim")
+    )
+    _section("conservative", plain.get("conservative") or {}, ("iterations",))
+    _section("eval", plain.get("eval") or {}, ("num_envs", "every"))
+
+
+def check_demo_args(args) -> None:
+    """``recipes/demo.py``'s flags: counts ``>= 1``, the seed ``>= 0``, a known env."""
+    counts = ("batch_size", "size", "members", "epochs", "steps", "eval_episodes", "eval_every")
+    for flag in (*counts, "threads"):
+        if hasattr(args, flag):
+            positive_int(f"--{flag.replace('_', '-')}", getattr(args, flag))
+    if hasattr(args, "seed"):
+        check_seed("--seed", args.seed)
+    if hasattr(args, "env"):
+        check_env_id("--env", args.env, optional=False)

@@ -1,0 +1,125 @@
+"""Checks of the run settings every entry point shares, done before any work.
+
+A recipe's ``seed``, ``threads``, ``device``, ``precision`` and on/off switches (``progress``,
+``resume``, ...) reach torch, gymnasium or the trainers deep inside a run; a bad one would end
+there in a raw traceback, after the dataset was read or the world model trained. These
+functions raise :class:`~torchrl_maple.errors.ConfigError` first, each naming the key, its value
+and what to write instead. Lists of counts (``seeds``, ``pca_steps``) and names (``tasks``,
+``algos``) are checked with :func:`int_list` and :func:`name_list`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from torchrl_maple.errors import ConfigError, UnknownNameError
+from torchrl_maple.validation import _is_int, positive_int
+
+RUN_SETTINGS = ("seed", "threads", "device", "precision")
+"""The settings :func:`check_run_settings` knows, besides the on/off switches it is given."""
+
+
+def check_bool(key: str, value) -> None:
+    """``value`` is ``true`` or ``false`` (hydra reads ``maybe`` as a string)."""
+    if not isinstance(value, bool):
+        raise ConfigError(key, value, "must be true or false", f"set {key}=true or {key}=false")
+
+
+def check_seed(key: str, value) -> None:
+    """A seed is an integer ``>= 0``."""
+    if not _is_int(value) or value < 0:
+        raise ConfigError(key, value, "must be an integer >= 0", f"set {key}=0 (or another int)")
+
+
+def check_device(key: str, value) -> None:
+    """``value`` names a torch device this machine has: ``cpu``, ``cuda``, ``cuda:1``, ``mps``."""
+    import torch
+
+    try:
+        device = torch.device(value if isinstance(value, (str, int)) else str(value))
+    except (RuntimeError, TypeError, ValueError):
+        raise ConfigError(
+            key, value, "not a torch device", f"set {key}=cpu (or cuda, cuda:0, mps)"
+        ) from None
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError(key, value, "CUDA is not available on this machine", f"{key}=cpu")
+        count = torch.cuda.device_count()
+        if device.index is not None and device.index >= count:
+            raise ConfigError(
+                key, value, f"this machine has {count} CUDA device(s)", f"{key}=cuda:0"
+            )
+    elif device.type == "mps" and not torch.backends.mps.is_available():
+        raise ConfigError(key, value, "MPS is not available on this machine", f"{key}=cpu")
+    elif device.type not in ("cpu", "cuda", "mps"):
+        raise ConfigError(key, value, "unsupported device type", f"{key}=cpu (or cuda)")
+
+
+def check_precision_setting(key: str, value) -> None:
+    """``bf16`` or ``fp32`` (:data:`torchrl_maple.precision.PRECISIONS`)."""
+    from torchrl_maple.precision import PRECISIONS
+
+    if value not in PRECISIONS:
+        raise UnknownNameError(
+            key, value, f"unknown precision; choose one of {list(PRECISIONS)}", f"{key}=bf16"
+        )
+
+
+def check_run_settings(cfg: Mapping, switches: Sequence[str] = ("progress", "resume")) -> None:
+    """Those of ``seed``, ``threads``, ``device``, ``precision`` and the boolean ``switches``
+    that ``cfg`` has (a missing key is left to its default)."""
+    if "seed" in cfg:
+        check_seed("seed", cfg["seed"])
+    if "threads" in cfg:
+        positive_int("threads", cfg["threads"])
+    if "device" in cfg:
+        check_device("device", cfg["device"])
+    if "precision" in cfg:
+        check_precision_setting("precision", cfg["precision"])
+    for name in switches:
+        if name in cfg:
+            check_bool(name, cfg[name])
+
+
+def int_list(
+    key: str,
+    value,
+    *,
+    minimum: int = 0,
+    maximum: int | None = None,
+    unique: bool = True,
+    example: str | None = None,
+) -> list[int]:
+    """A non-empty list of integers in ``[minimum, maximum]``, without repeats (``unique``)."""
+    example = example or f"{key}=[{minimum},{minimum + 1}]"
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
+        raise ConfigError(key, value, "must be a non-empty list of integers", example)
+    for item in value:
+        if not _is_int(item) or item < minimum or (maximum is not None and item > maximum):
+            span = f"[{minimum}, {'inf' if maximum is None else maximum}]"
+            raise ConfigError(key, list(value), f"{item!r} is not an integer in {span}", example)
+    _no_repeats(key, value, unique)
+    return [int(v) for v in value]
+
+
+def name_list(key: str, value, choices: Sequence[str] | None = None, example: str = "") -> list:
+    """A non-empty list of names (of ``choices`` when given), without repeats."""
+    fix = example or (f"{key}=[{','.join(map(str, list(choices)[:2]))}]" if choices else None)
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
+        raise ConfigError(key, value, "must be a non-empty list", fix)
+    if choices is not None:
+        bad = [v for v in value if v not in choices]
+        if bad:
+            raise UnknownNameError(
+                key, list(value), f"unknown {bad}; choose from {list(choices)}", fix
+            )
+    _no_repeats(key, value, True)
+    return list(value)
+
+
+def _no_repeats(key: str, value, unique: bool) -> None:
+    seen = [v for i, v in enumerate(value) if v in list(value)[:i]]
+    if unique and seen:
+        raise ConfigError(
+            key, list(value), f"names {seen[0]!r} more than once", "list each entry once"
+        )
