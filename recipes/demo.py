@@ -122,7 +122,15 @@ def run_algo(algo: str, args, dataset, model, out: Path, progress: bool = True) 
     )
     run_dir = out / algo
     logger = make_logger(cfg.logger, str(run_dir), algo)
-    trainer = make_trainer(cfg, dataset, model, args.env, str(run_dir), logger=logger)
+    trainer = make_trainer(
+        cfg,
+        dataset,
+        model,
+        args.env,
+        str(run_dir),
+        logger=logger,
+        world_model_path=out / "world_model.pt",
+    )
     summary = trainer.train()
     summary["H"] = trainer.config.horizon
     summary["lambda"] = trainer.model_env.penalty_coef

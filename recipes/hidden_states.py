@@ -44,7 +44,11 @@ def _inputs(cfg: DictConfig):
             "pass the run directory of an algo=maple (or maple200) run",
         )
     data_path = cfg.dataset_path or policy.spec.extra.get("dataset")
-    model_path = cfg.world_model_path or Path(policy.run_dir) / "world_model.pt"
+    model_path = (
+        cfg.world_model_path
+        or policy.spec.extra.get("world_model")
+        or Path(policy.run_dir) / "world_model.pt"
+    )
     if not data_path:
         raise ConfigError(
             "dataset_path",

@@ -5,6 +5,8 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 DEMO = Path(__file__).resolve().parents[1] / "recipes" / "demo.py"
 
 
@@ -32,3 +34,13 @@ def test_demo_writes_a_strict_summary_with_both_algorithms(tmp_path, monkeypatch
     assert summary["seconds"] > 0
     assert (tmp_path / "learning_curves.png").stat().st_size > 0
     assert (tmp_path / "mopo" / "checkpoints").is_dir()  # the second process wrote its run
+    # the runs name their env, dataset and world model: they deploy without extra arguments
+    from torchrl_maple import load_policy
+
+    policy = load_policy(tmp_path / "maple")
+    assert policy.spec.env_id == "Hopper-v5"
+    assert policy.spec.extra["dataset"].endswith(".hdf5")
+    assert Path(policy.spec.extra["world_model"]) == (tmp_path / "world_model.pt").resolve()
+    policy.reset()
+    action = policy.act(np.zeros(policy.spec.observation_dim, dtype=np.float32))
+    assert action.shape == (3,) and np.isfinite(action).all()

@@ -161,10 +161,33 @@ def make_env(
     )
 
 
+def run_config(
+    cfg: DictConfig, env_id: str, dataset: OfflineDataset, world_model_path=None
+) -> dict:
+    """The config a checkpoint keeps, with the env, the dataset file and the world model file the
+    run actually used (``load_policy``, ``recipes/evaluate.py`` and ``recipes/hidden_states.py``
+    read them), also where the config left them to the dataset's metadata or the caller."""
+    config = OmegaConf.to_container(cfg, resolve=True)
+    config["env_id"] = config.get("env_id") or env_id
+    for key, path in (("dataset", dataset.path), ("world_model", world_model_path)):
+        section = config.get(key)
+        if isinstance(section, dict) and not section.get("path") and path:
+            section["path"] = os.path.abspath(path)
+    return config
+
+
 def make_trainer(
-    cfg: DictConfig, dataset: OfflineDataset, model, env_id: str, out_dir: str, *, logger=None
+    cfg: DictConfig,
+    dataset: OfflineDataset,
+    model,
+    env_id: str,
+    out_dir: str,
+    *,
+    logger=None,
+    world_model_path=None,
 ) -> MapleTrainer:
-    """The trainer of ``cfg.algo`` with the standard hooks, wired from the config groups."""
+    """The trainer of ``cfg.algo`` with the standard hooks, wired from the config groups
+    (``world_model_path``: the file of ``model``, kept in the checkpoint's run config)."""
     algo, tcfg = OmegaConf.create(OmegaConf.to_container(cfg.algo, resolve=True)), cfg.trainer
     log.info("%s: H = %s, lambda = %s", algo.name, algo.horizon, algo.penalty_coef)
     bounds = env_action_bounds(env_id)
@@ -208,7 +231,7 @@ def make_trainer(
             cfg.get("checkpoint_dir") or os.path.join(out_dir, "checkpoints"),
             every=tcfg.checkpoint_every,
             resume=bool(cfg.get("resume", False)),
-            config=OmegaConf.to_container(cfg, resolve=True),
+            config=run_config(cfg, env_id, dataset, world_model_path),
         ),
     ]
     if logger is not None:

@@ -239,7 +239,11 @@ def _maple_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckpoin
         context_dim=int(algo_cfg["context_dim"]) if algo_cfg.get("context") else ctx,
         hidden_size=int(algo_cfg["hidden_size"]) if algo_cfg.get("context") else hidden,
         env_id=env,
-        extra={"dataset": run_dataset(state, run_dir), "epoch": state.get("epoch")},
+        extra={
+            "dataset": run_dataset(state, run_dir),
+            "world_model": ((state.get("run_config") or {}).get("world_model") or {}).get("path"),
+            "epoch": state.get("epoch"),
+        },
     )
     if algo_cfg and bool(algo_cfg.get("context")) != (extractor_state is not None):
         raise PolicyLoadError(
