@@ -40,6 +40,7 @@ from torchrl_maple.cli import (
 from torchrl_maple.envs import env_action_bounds
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
+from torchrl_maple.validation import check_dataset_env
 
 
 def check_algo(cfg: DictConfig) -> str:
@@ -97,6 +98,7 @@ def main(cfg: DictConfig) -> dict:
     t0 = time.perf_counter()
     dataset = make_dataset(cfg.dataset, out)
     env_id = resolve_env_id(cfg, dataset)
+    check_dataset_env(dataset, env_id, allow_env_mismatch=bool(cfg.allow_env_mismatch))
     task = resolve_task(cfg, dataset, env_id)
     trainer = make_offline_trainer(cfg, dataset, env_id, out, budget)
     summary = trainer.train()

@@ -60,6 +60,8 @@ CASES = [
         "dataset.generate_size=-3",
     ),
     ("maple-world-model-file", "maple", [D, "world_model.path={bad}"], "{bad}"),
+    ("maple-logger", "maple", [D, "logger.type=bogus"], "logger='bogus'"),
+    ("maple-checkpoint-dir", "maple", [D, "checkpoint_dir={bad}"], "checkpoint_dir='{bad}'"),
     # recipes/offline.py
     ("offline-updates-negative", "offline", [D, "budget.updates=-5"], "budget.updates=-5"),
     ("offline-episodes-zero", "offline", [D, "budget.eval_episodes=0"], "budget.eval_episodes=0"),
@@ -81,6 +83,8 @@ CASES = [
     ("offline-hparam-list", "offline", [D, "algo.hparams.hidden=[]"], "algo.hparams.hidden=[]"),
     ("offline-hparam-bool", "offline", [D, "algo.hparams.actor_cosine_schedule=2"], "algo.hparams"),
     ("offline-env-id", "offline", [D, "env_id=NoSuch-v0"], "env_id='NoSuch-v0'"),
+    ("offline-env-mismatch", "offline", [D, "env_id=Hopper-v5"], "{data} [observations]"),
+    ("offline-mismatch-bool", "offline", [D, "allow_env_mismatch=2"], "allow_env_mismatch=2"),
     # recipes/benchmark.py
     ("bench-tasks-empty", "benchmark", ["tasks=[]"], "tasks=[]"),
     ("bench-task-unknown", "benchmark", ["tasks=[nope-medium]"], "tasks='nope-medium'"),
@@ -96,6 +100,7 @@ CASES = [
     ("bench-report", "benchmark", ["report=maybe"], "report='maybe'"),
     ("bench-budget", "benchmark", ["budget.updates=-1"], "budget.updates=-1"),
     ("bench-root-file", "benchmark", ["root={bad}"], "root='{bad}'"),
+    ("bench-dataset-dir", "benchmark", ["dataset_dir={bad}"], "dataset_dir='{bad}'"),
     ("bench-stage", "benchmark", ["stage=foo"], "stage='foo'"),
     # recipes/evaluate.py
     ("eval-no-run", "evaluate", ["run_dir=null"], "run_dir=None"),
@@ -146,6 +151,7 @@ CASES = [
     ("twm-not-hdf5", "train_world_model", ["dataset.path={bad}"], "{bad}"),
     # recipes/behavior.py
     ("behavior-env", "behavior", ["env=NoSuch-v0"], "env='NoSuch-v0'"),
+    ("behavior-discrete", "behavior", ["env=CartPole-v1"], "env='CartPole-v1'"),
     ("behavior-steps", "behavior", ["sac.total_steps=0"], "sac.total_steps=0"),
     ("behavior-lr", "behavior", ["sac.lr=nan"], "sac.lr=nan"),
     ("behavior-hidden", "behavior", ["sac.hidden=[]"], "sac.hidden=[]"),
@@ -271,3 +277,17 @@ def test_resolve_budget_errors_name_the_key():
         resolve_budget({"name": None, "updates": None, "algos": {}}, "bc")
     assert resolve_budget({"updates": 30, "algos": {}}, "bc")["eval_every"] == 30
     assert resolve_budget({**cpu, "updates": 20}, "iql")["eval_every"] == 20
+
+
+def test_maple_runs_budget_updates_without_a_budget_group(tmp_path):
+    """``+experiment=smoke budget.updates=30``: 3 epochs of the smoke trainer's 10 steps,
+    evaluated after each, with ``budget.eval_episodes=2`` episodes."""
+    cmd = [sys.executable, str(ROOT / "recipes" / "maple.py"), "+experiment=smoke"]
+    cmd += ["budget.updates=30", "budget.eval_episodes=2", "progress=false"]
+    cmd += [f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert (s["epochs"], s["updates"], s["config"]["steps_per_epoch"]) == (3, 30, 10)
+    assert [p["updates"] for p in s["curve"]] == [10, 20, 30]
+    assert s["resolved_config"]["trainer"]["eval_episodes"] == 2 and s["budget"] is None

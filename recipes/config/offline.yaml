@@ -10,6 +10,7 @@ defaults:
   - override hydra/help: recipe
   - _self_
 env_id: null            # null: the dataset's metadata (env_id), else dataset.env_id
+allow_env_mismatch: false  # true: use env_id even when the dataset's metadata names another env
 seed: 0
 threads: 1              # torch.set_num_threads
 progress: true

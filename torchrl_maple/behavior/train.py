@@ -28,7 +28,7 @@ from torchrl_maple.behavior.agent import make_sac, sac_update
 from torchrl_maple.behavior.manifest import EVALS
 from torchrl_maple.behavior.policy import save_snapshot, squashed_action
 from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
-from torchrl_maple.errors import CheckpointError
+from torchrl_maple.errors import CheckpointError, ConfigError
 from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
 from torchrl_maple.io import atomic_write_json
 from torchrl_maple.validation import check_resume_config
@@ -112,9 +112,13 @@ class SACTrainer:
         self.log_fn, self.progress = log_fn, progress
         self.env = gym.make(env_id)
         if not isinstance(self.env.action_space, gym.spaces.Box):
-            raise ValueError(
-                f"{env_id} has a {type(self.env.action_space).__name__} action "
-                "space; SAC behaviour policies need a continuous (Box) one"
+            self.env.close()
+            raise ConfigError(
+                "env",
+                env_id,
+                f"a {type(self.env.action_space).__name__} action space; SAC behaviour "
+                "policies need a continuous (Box) one",
+                "pick an env with continuous actions, e.g. env=Hopper-v5",
             )
         self.obs_dim = int(self.env.observation_space.shape[0])
         self.act_dim = int(self.env.action_space.shape[0])

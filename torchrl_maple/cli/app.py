@@ -67,6 +67,20 @@ def _check_start_up(cfg: DictConfig) -> None:
         require_logger(str(logger_type))
 
 
+def _checked(fn: Callable[[DictConfig], object]) -> Callable[[DictConfig], object]:
+    """``fn`` after the start-up checks (a bad logger name is a user error like any other)."""
+
+    def run(cfg: DictConfig):
+        try:
+            _check_start_up(cfg)
+        except MissingExtraError as err:
+            sys.stderr.write(f"error: {err}\n")
+            raise SystemExit(EXIT_USER_ERROR) from None
+        return fn(cfg)
+
+    return run
+
+
 def recipe(
     config_name: str, *, config_path: str = "config", extra_groups: tuple[str, ...] = ()
 ) -> Callable[[Callable[[DictConfig], object]], Callable[[], object]]:
@@ -78,13 +92,8 @@ def recipe(
 
         @functools.wraps(fn)
         def run(cfg: DictConfig):
-            try:
-                _check_start_up(cfg)
-            except MissingExtraError as err:
-                sys.stderr.write(f"error: {err}\n")
-                raise SystemExit(EXIT_USER_ERROR) from None
             with tqdm_logging(quiet_torchrl=True):
-                return user_errors(fn)(cfg)
+                return user_errors(_checked(fn))(cfg)
 
         _EXTRA_GROUPS[:] = list(extra_groups)
         return hydra.main(version_base=None, config_path=config_dir, config_name=config_name)(run)

@@ -85,12 +85,19 @@ def check_world_model_run(cfg: DictConfig) -> None:
     check_run_settings(plain, ("progress", "resume", "allow_env_mismatch"))
     check_env_id("env_id", plain.get("env_id"))
     check_dataset_config(plain.get("dataset") or {})
+    _not_a_file("checkpoint_dir", plain.get("checkpoint_dir"))
+
+
+def _not_a_file(key: str, value) -> None:
+    """A folder to write into (made if missing) must not be an existing file."""
+    if value is not None and Path(str(value)).is_file():
+        raise ConfigError(key, value, "is a file, not a folder", f"pass {key}=DIR (or null)")
 
 
 def check_offline(cfg: DictConfig) -> None:
     """``recipes/offline.py``: run settings, dataset, batch, evaluation length, hparams."""
     plain = _plain(cfg)
-    check_run_settings(plain)
+    check_run_settings(plain, ("progress", "resume", "allow_env_mismatch"))
     check_env_id("env_id", plain.get("env_id"))
     check_dataset_config(plain.get("dataset") or {})
     positive_int("batch_size", plain.get("batch_size"))
@@ -112,6 +119,7 @@ def check_benchmark(cfg: DictConfig) -> None:
     root = plain.get("root")
     if not isinstance(root, str) or not root or Path(root).is_file():
         raise ConfigError("root", root, "must be a folder for the sweep", "root=outputs/benchmark")
+    _not_a_file("dataset_dir", plain.get("dataset_dir"))
 
 
 def check_evaluate(cfg: DictConfig) -> None:

@@ -12,6 +12,8 @@ import os
 
 from omegaconf import DictConfig
 
+from torchrl_maple.errors import UnknownNameError
+
 __all__ = ["MissingExtraError", "LOGGER_EXTRAS", "require_logger", "make_logger"]
 
 # logger type -> (module it needs, the pyproject extra that installs it)
@@ -34,13 +36,13 @@ def require_logger(logger_type: str) -> None:
         >>> require_logger("nope")
         Traceback (most recent call last):
         ...
-        ValueError: logger=nope is unknown: choose logger=csv, logger=mlflow, ...
+        torchrl_maple.errors.UnknownNameError: logger='nope': unknown logger. Fix: choose ...
     """
     if logger_type == "csv":
         return
     if logger_type not in LOGGER_EXTRAS:
         choices = ", ".join(f"logger={t}" for t in ["csv", *sorted(LOGGER_EXTRAS)])
-        raise ValueError(f"logger={logger_type} is unknown: choose {choices}")
+        raise UnknownNameError("logger", logger_type, "unknown logger", f"choose {choices}")
     module, extra = LOGGER_EXTRAS[logger_type]
     if importlib.util.find_spec(module) is None:
         raise MissingExtraError(
