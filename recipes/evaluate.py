@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_maple.cli import check_evaluate, load_run, recipe
+from torchrl_maple.cli import check_evaluate, check_policy_env, load_run, recipe
 from torchrl_maple.deploy.evaluate import evaluate_deployed
 from torchrl_maple.deploy.table5 import run_table5, table5_markdown
 from torchrl_maple.envs.perturb import parse_perturbation, perturbation_name
@@ -35,9 +35,10 @@ def _plain(value):
 def evaluate_one(cfg: DictConfig) -> dict:
     perturb = parse_perturbation(_plain(cfg.perturb))  # checked before loading anything
     policy = load_run(cfg.run_dir)
+    env_id = check_policy_env(policy, cfg.env_id)  # sizes fit, before any episode
     result = evaluate_deployed(
         policy,
-        cfg.env_id,
+        env_id,
         perturb=perturb,
         episodes=int(cfg.episodes),
         seed=int(cfg.seed),

@@ -116,6 +116,9 @@ CASES = [
     ("eval-env", "evaluate", ["run_dir={run}", "env_id=NoSuch-v0"], "env_id='NoSuch-v0'"),
     ("eval-suite", "evaluate", ["suite=bogus"], "suite='bogus'"),
     ("eval-suite-no-runs", "evaluate", ["suite=table5"], "runs=[]"),
+    ("eval-env-size", "evaluate", ["run_dir={maple}", "env_id=Hopper-v5"], "env_id='Hopper-v5'"),
+    ("eval-env-discrete", "evaluate", ["run_dir={maple}", "env_id=CartPole-v1"], "env_id="),
+    ("eval-world-model", "evaluate", ["run_dir={maple}/world_model.pt"], "run_dir="),
     ("eval-deterministic", "evaluate", ["run_dir={run}", "deterministic=maybe"], "deterministic="),
     # recipes/hidden_states.py
     ("hidden-no-run", "hidden_states", ["run_dir=null"], "run_dir=None"),
@@ -126,6 +129,7 @@ CASES = [
     ("hidden-pca-empty", "hidden_states", ["run_dir={run}", "pca_steps=[]"], "pca_steps=[]"),
     ("hidden-pca-range", "hidden_states", ["run_dir={run}", "pca_steps=[11]"], "pca_steps=[11]"),
     ("hidden-start", "hidden_states", ["run_dir={run}", "start_hidden=foo"], "start_hidden='foo'"),
+    ("hidden-data-env", "hidden_states", ["run_dir={maple}", "dataset_path={hopper}"], "{hopper}"),
     (
         "hidden-dataset",
         "hidden_states",
@@ -182,19 +186,37 @@ SECONDS = 10.0
 reached collection or training takes far longer."""
 
 
+def _maple_smoke(run_dir: Path, *overrides: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, str(ROOT / "recipes" / "maple.py"), "+experiment=smoke"]
+    cmd += [*overrides, "progress=false", f"hydra.run.dir={run_dir}"]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+
+
 @pytest.fixture(scope="module")
-def results(tmp_path_factory):
+def maple_run(tmp_path_factory):
+    """A MAPLE smoke run made with ``budget.updates=30 budget.eval_episodes=2`` (no group)."""
+    run_dir = tmp_path_factory.mktemp("maple_run")
+    proc = _maple_smoke(run_dir, "budget.updates=30", "budget.eval_episodes=2")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory, maple_run):
     from torchrl_maple.data import collect_dataset
 
     tmp = tmp_path_factory.mktemp("recipe_errors")
     paths = {
         "data": tmp / "hc.hdf5",
+        "hopper": tmp / "hopper.hdf5",
         "bad": tmp / "not_hdf5.hdf5",
         "missing": tmp / "missing.hdf5",
         "empty": tmp / "empty_run",
         "run": tmp / "run",
+        "maple": maple_run,
     }
     collect_dataset("HalfCheetah-v5", 200, seed=0, path=paths["data"], progress=False)
+    collect_dataset("Hopper-v5", 200, seed=0, path=paths["hopper"], progress=False)
     paths["bad"].write_text("not an HDF5 file\n")
     paths["empty"].mkdir()
     (paths["run"] / "checkpoints").mkdir(parents=True)
@@ -279,15 +301,10 @@ def test_resolve_budget_errors_name_the_key():
     assert resolve_budget({**cpu, "updates": 20}, "iql")["eval_every"] == 20
 
 
-def test_maple_runs_budget_updates_without_a_budget_group(tmp_path):
+def test_maple_runs_budget_updates_without_a_budget_group(maple_run):
     """``+experiment=smoke budget.updates=30``: 3 epochs of the smoke trainer's 10 steps,
     evaluated after each, with ``budget.eval_episodes=2`` episodes."""
-    cmd = [sys.executable, str(ROOT / "recipes" / "maple.py"), "+experiment=smoke"]
-    cmd += ["budget.updates=30", "budget.eval_episodes=2", "progress=false"]
-    cmd += [f"hydra.run.dir={tmp_path}"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    s = json.loads((tmp_path / "summary.json").read_text())
+    s = json.loads((maple_run / "summary.json").read_text())
     assert (s["epochs"], s["updates"], s["config"]["steps_per_epoch"]) == (3, 30, 10)
     assert [p["updates"] for p in s["curve"]] == [10, 20, 30]
     assert s["resolved_config"]["trainer"]["eval_episodes"] == 2 and s["budget"] is None

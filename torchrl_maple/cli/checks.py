@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.errors import ConfigError, UnknownNameError
@@ -37,6 +38,7 @@ __all__ = [
     "check_hidden_states",
     "check_offline",
     "check_perturbation",
+    "check_policy_env",
     "check_treasure",
     "check_world_model_run",
     "load_run",
@@ -192,6 +194,35 @@ def load_run(run_dir, key: str = "run_dir"):
     except PolicyLoadError as err:
         fix = "pass a run directory of recipes/maple.py or recipes/offline.py, or its checkpoint"
         raise ConfigError(key, run_dir, str(err), fix) from None
+
+
+def check_policy_env(policy, env_id: str | None, key: str = "env_id") -> str:
+    """The env a loaded policy is deployed in (``env_id``, else its training env) has its
+    observation and action sizes and continuous actions. Returns the env id."""
+    import gymnasium as gym
+
+    from torchrl_maple.data import resolve_gym_id
+
+    env_id = env_id or policy.spec.env_id
+    if env_id is None:
+        raise ConfigError(key, None, "the policy does not name its env", f"pass {key}=ENV")
+    env = gym.make(resolve_gym_id(env_id))
+    try:
+        box = isinstance(env.action_space, gym.spaces.Box)
+        obs = int(np.prod(env.observation_space.shape or (0,)))
+        act = int(np.prod(env.action_space.shape or (0,))) if box else None
+    finally:
+        env.close()
+    want = (policy.spec.observation_dim, policy.spec.action_dim)
+    if (obs, act) != want:
+        raise ConfigError(
+            key,
+            env_id,
+            f"observations of {obs} and {'discrete' if act is None else act} actions, but the "
+            f"{policy.spec.algo} policy takes {want[0]} and acts in {want[1]}",
+            f"pass the env it was trained in ({policy.spec.env_id}) or one of its sizes",
+        )
+    return env_id
 
 
 def check_hidden_states(cfg: DictConfig) -> None:
