@@ -124,11 +124,11 @@ def test_a_missing_logger_fails_at_start_up_in_one_line(tmp_path, recipe):
         f"runpy.run_path('{ROOT / 'recipes' / recipe}.py', run_name='__main__')\n"
     )
     proc = _python(code, ROOT)
-    assert proc.returncode != 0
+    assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert lines == [
-        "error: logger=tensorboard needs the 'tensorboard' package: "
-        "pip install torchrl_maple[tensorboard] (or choose logger=csv)"
+        "error: logger='tensorboard': needs the 'tensorboard' package, which is not installed. "
+        "Fix: pip install torchrl_maple[tensorboard] (or choose logger=csv)"
     ]
     assert not list(tmp_path.glob("*.hdf5"))  # no data was collected
 

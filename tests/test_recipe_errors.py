@@ -179,6 +179,7 @@ CASES = [
     ("demo-size", "demo", ["--size", "-1", "--out", "{empty}"], "--size=-1"),
     ("demo-members", "demo", ["--members", "0", "--out", "{empty}"], "--members=0"),
     ("demo-seed", "demo", ["--seed", "-1", "--out", "{empty}"], "--seed=-1"),
+    ("demo-out-file", "demo", ["--out", "{bad}"], "--out='{bad}'"),
     ("demo-env", "demo", ["--env", "NoSuch-v0", "--out", "{empty}"], "--env='NoSuch-v0'"),
 ]
 SECONDS = 10.0

@@ -357,5 +357,7 @@ def check_demo_args(args) -> None:
             positive_int(f"--{flag.replace('_', '-')}", getattr(args, flag))
     if hasattr(args, "seed"):
         check_seed("--seed", args.seed)
+    if hasattr(args, "out"):
+        _not_a_file("--out", args.out)
     if hasattr(args, "env"):
         check_env_id("--env", args.env, optional=False)

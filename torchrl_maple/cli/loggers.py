@@ -46,8 +46,8 @@ def require_logger(logger_type: str) -> None:
     module, extra = LOGGER_EXTRAS[logger_type]
     if importlib.util.find_spec(module) is None:
         raise MissingExtraError(
-            f"logger={logger_type} needs the '{module}' package: "
-            f"pip install torchrl_maple[{extra}] (or choose logger=csv)"
+            f"logger={logger_type!r}: needs the '{module}' package, which is not installed. "
+            f"Fix: pip install torchrl_maple[{extra}] (or choose logger=csv)"
         )
 
 
