@@ -129,6 +129,7 @@ CASES = [
     ("hidden-pca-empty", "hidden_states", ["run_dir={run}", "pca_steps=[]"], "pca_steps=[]"),
     ("hidden-pca-range", "hidden_states", ["run_dir={run}", "pca_steps=[11]"], "pca_steps=[11]"),
     ("hidden-start", "hidden_states", ["run_dir={run}", "start_hidden=foo"], "start_hidden='foo'"),
+    ("hidden-out-file", "hidden_states", ["run_dir={run}", "out={bad}"], "out='{bad}'"),
     ("hidden-data-env", "hidden_states", ["run_dir={maple}", "dataset_path={hopper}"], "{hopper}"),
     (
         "hidden-dataset",
@@ -146,12 +147,14 @@ CASES = [
     ("collect-suite-envs", "collect", ["suite=mujoco", "suite_envs=[]"], "suite_envs=[]"),
     ("collect-snapshots", "collect", ["snapshot_root={missing}"], "snapshot_root="),
     ("collect-overwrite", "collect", ["out={data}"], "out='{data}'"),
+    ("collect-out-folder", "collect", ["out={empty}"], "out='{empty}'"),
     # recipes/train_world_model.py
     ("twm-members", "train_world_model", [D, "world_model.num_members=0"], "world_model.num_"),
     ("twm-lr", "train_world_model", [D, "world_model.lr=nan"], "world_model.lr=nan"),
     ("twm-seed", "train_world_model", [D, "seed=-1"], "seed=-1"),
     ("twm-device", "train_world_model", [D, "device=gpu"], "device='gpu'"),
     ("twm-precision", "train_world_model", [D, "precision=fp16"], "precision='fp16'"),
+    ("twm-wm-precision", "train_world_model", [D, "world_model.precision=x"], "world_model.prec"),
     ("twm-not-hdf5", "train_world_model", ["dataset.path={bad}"], "{bad}"),
     # recipes/behavior.py
     ("behavior-env", "behavior", ["env=NoSuch-v0"], "env='NoSuch-v0'"),
@@ -160,6 +163,7 @@ CASES = [
     ("behavior-lr", "behavior", ["sac.lr=nan"], "sac.lr=nan"),
     ("behavior-hidden", "behavior", ["sac.hidden=[]"], "sac.hidden=[]"),
     ("behavior-seed", "behavior", ["seed=-1"], "seed=-1"),
+    ("behavior-run-dir-file", "behavior", ["run_dir={bad}"], "run_dir='{bad}'"),
     ("behavior-target", "behavior", ["medium_target=nan"], "medium_target=nan"),
     ("behavior-run-dir", "behavior", ["train=false", "run_dir={missing}"], "run_dir="),
     # recipes/treasure.py

@@ -19,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_maple.errors import ConfigError, UnknownNameError
 from torchrl_maple.settings import (
     check_bool,
+    check_precision_setting,
     check_run_settings,
     check_seed,
     int_list,
@@ -88,6 +89,9 @@ def check_world_model_run(cfg: DictConfig) -> None:
     check_env_id("env_id", plain.get("env_id"))
     check_dataset_config(plain.get("dataset") or {})
     _not_a_file("checkpoint_dir", plain.get("checkpoint_dir"))
+    precision = (plain.get("world_model") or {}).get("precision")
+    if precision is not None:
+        check_precision_setting("world_model.precision", precision)
 
 
 def _not_a_file(key: str, value) -> None:
@@ -234,6 +238,7 @@ def check_hidden_states(cfg: DictConfig) -> None:
         positive_int(key, plain.get(key))
     int_list("pca_steps", plain.get("pca_steps"), minimum=1, maximum=plain["horizon"])
     one_of("start_hidden", plain.get("start_hidden"), ("offline", "zero"))
+    _not_a_file("out", plain.get("out"))
     for key in ("dataset_path", "world_model_path"):
         if plain.get(key) is not None and not Path(str(plain[key])).is_file():
             raise ConfigError(key, plain[key], "no such file", f"pass {key}=FILE or null")
@@ -245,6 +250,9 @@ def check_collect(cfg: DictConfig) -> None:
     plain = _plain(cfg)
     check_run_settings(plain, ("overwrite",))
     positive_int("size", plain.get("size"))
+    _not_a_file("out_dir", plain.get("out_dir"))
+    if plain.get("out") is not None and Path(str(plain["out"])).is_dir():
+        raise ConfigError("out", plain["out"], "is a folder", "pass out=FILE.hdf5 (or null)")
     if plain.get("suite") == "mujoco":
         name_list("suite_envs", plain.get("suite_envs"), example="suite_envs=[Hopper-v5]")
     root = plain.get("snapshot_root")
@@ -313,6 +321,8 @@ def check_behavior(cfg: DictConfig) -> None:
     number_in("medium_target", plain.get("medium_target"), optional=True)
     positive_int("steps_after_target", plain.get("steps_after_target"), optional=True)
     positive_int("n_replay", plain.get("n_replay", 1), minimum=0)
+    _not_a_file("run_dir", plain.get("run_dir"))
+    _not_a_file("publish_root", plain.get("publish_root"))
     if not plain.get("train", True):
         _run_dir("run_dir", plain.get("run_dir"))
 
