@@ -10,7 +10,7 @@
 4. deployment in the real env, a table of return and D4RL normalized score (last and best),
    ``learning_curves.png`` and ``summary.json``; all under ``outputs/demo/`` (``--out``).
 
-Hopper rather than HalfCheetah: at this budget (9,000 updates) both algorithms stand still on
+Hopper rather than HalfCheetah: at this budget (7,000 updates) both algorithms stand still on
 HalfCheetah medium, while on Hopper they leave standing still (README: Speed, the demo).
 
     .venv/bin/python recipes/demo.py                 # ~8 min on 2 cores
@@ -58,9 +58,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--algos", nargs="+", default=["maple", "mopo"], choices=["maple", "mopo"])
     p.add_argument("--size", type=int, default=20_000, help="transitions in the dataset")
     p.add_argument("--members", type=int, default=7, help="ensemble members (paper: 20)")
-    p.add_argument("--epochs", type=int, default=18, help="policy epochs (paper: 1000)")
+    p.add_argument("--epochs", type=int, default=14, help="policy epochs (paper: 1000)")
     p.add_argument("--steps", type=int, default=500, help="SAC steps per epoch (paper: 1000)")
-    p.add_argument("--wm-seconds", type=float, default=120, help="world model training cap")
+    p.add_argument(
+        "--wm-epochs", type=int, default=60, help="world model epochs (a fixed count: reproducible)"
+    )
+    p.add_argument("--wm-seconds", type=float, default=300, help="world model time cap")
     p.add_argument("--eval-episodes", type=int, default=3)
     p.add_argument("--eval-every", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
@@ -217,6 +220,7 @@ def main(argv=None) -> dict:
             f"precision={args.precision}",
             f"world_model.num_members={args.members}",
             f"world_model.num_elites={max(1, int(args.members / 7 * 5))}",
+            f"world_model.max_epochs={args.wm_epochs}",
             f"world_model.max_seconds={args.wm_seconds}",
         ]
     ).world_model

@@ -19,7 +19,7 @@ def _demo_module(monkeypatch):
 def test_demo_writes_a_strict_summary_with_both_algorithms(tmp_path, monkeypatch):
     demo = _demo_module(monkeypatch)
     flags = ["--out", str(tmp_path), "--size", "1500", "--epochs", "1", "--steps", "3"]
-    flags += ["--eval-episodes", "1", "--eval-every", "1", "--wm-seconds", "5", "--members", "2"]
+    flags += ["--eval-episodes", "1", "--eval-every", "1", "--wm-epochs", "3", "--members", "2"]
     flags += ["--parallel"]
     demo.main(flags)
     text = (tmp_path / "summary.json").read_text()
