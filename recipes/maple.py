@@ -39,6 +39,7 @@ from torchrl_maple.cli import (
     resolve_env_id,
     resolve_task,
 )
+from torchrl_maple.cli.factories import run_config as checkpoint_config
 from torchrl_maple.io import atomic_write_json
 from torchrl_maple.validation import (
     check_dataset_env,
@@ -61,7 +62,7 @@ def validate_data(cfg: DictConfig, dataset, env_id: str, out: Path) -> None:
     the env and the config (termination rule, size, world model dims) and, on resume, the
     checkpoint (checksum) and its config against this one."""
     check_dataset_env(dataset, env_id, allow_env_mismatch=bool(cfg.get("allow_env_mismatch")))
-    run_config = OmegaConf.to_container(cfg, resolve=True)
+    run_config = checkpoint_config(cfg, env_id, dataset)  # as make_trainer's checkpoints keep it
     check_maple_config(run_config, env_id=env_id, n_transitions=len(dataset))
     if cfg.world_model.get("path"):
         check_world_model_file(cfg.world_model.path, dataset)

@@ -61,6 +61,10 @@ CASES = [
     ),
     ("maple-world-model-file", "maple", [D, "world_model.path={bad}"], "{bad}"),
     ("maple-logger", "maple", [D, "logger.type=bogus"], "logger='bogus'"),
+    ("maple-unknown-key", "maple", [D, "dataset.pth=F"], "Could not override 'dataset.pth'"),
+    ("maple-unknown-group", "maple", [D, "algo=bogus"], "In 'maple': Could not find 'algo/bogus'"),
+    ("maple-bad-syntax", "maple", [D, "seed=[1,"], "no viable alternative"),
+    ("offline-unknown-key", "offline", [D, "algo.hparams.bogus=3"], "Could not override 'algo."),
     ("maple-checkpoint-dir", "maple", [D, "checkpoint_dir={bad}"], "checkpoint_dir='{bad}'"),
     # recipes/offline.py
     ("offline-updates-negative", "offline", [D, "budget.updates=-5"], "budget.updates=-5"),

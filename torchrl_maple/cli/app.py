@@ -30,7 +30,7 @@ from torchrl_maple.cli.errors import EXIT_USER_ERROR, user_errors
 from torchrl_maple.cli.loggers import MissingExtraError, require_logger
 from torchrl_maple.console import tqdm_logging
 
-__all__ = ["recipe", "recipe_groups"]
+__all__ = ["override_error", "recipe", "recipe_groups"]
 _EXTRA_GROUPS: list[str] = []  # groups a recipe takes with `+group=option` (experiment)
 
 
@@ -81,6 +81,30 @@ def _checked(fn: Callable[[DictConfig], object]) -> Callable[[DictConfig], objec
     return run
 
 
+def override_error(config_dir: str, config_name: str, args: list[str]) -> str | None:
+    """Hydra's message for command-line overrides that do not compose (a key that is not in
+    the config, an unknown group option, a malformed value), else ``None``.
+
+    Only plain ``key=value`` command lines are tried (any ``-`` flag, such as ``--help``,
+    ``--cfg`` or ``--multirun``, is left to hydra).
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import HydraException
+
+    if any(a.startswith("-") for a in args) or GlobalHydra.instance().is_initialized():
+        return None
+    try:
+        with initialize_config_dir(config_dir, version_base=None):
+            compose(config_name, overrides=list(args))
+    except HydraException as err:
+        text = str(err).split("Config search path")[0]
+        if err.__cause__ is not None:
+            text += f" ({str(err.__cause__).splitlines()[0]})"
+        return " ".join(line.strip() for line in text.splitlines() if line.strip())
+    return None
+
+
 def recipe(
     config_name: str, *, config_path: str = "config", extra_groups: tuple[str, ...] = ()
 ) -> Callable[[Callable[[DictConfig], object]], Callable[[], object]]:
@@ -96,6 +120,23 @@ def recipe(
                 return user_errors(_checked(fn))(cfg)
 
         _EXTRA_GROUPS[:] = list(extra_groups)
-        return hydra.main(version_base=None, config_path=config_dir, config_name=config_name)(run)
+        hydra_main = hydra.main(version_base=None, config_path=config_dir, config_name=config_name)(
+            run
+        )
+
+        @functools.wraps(hydra_main)
+        def entry(cfg_passthrough=None):
+            problem = (
+                None
+                if cfg_passthrough is not None
+                else override_error(config_dir, config_name, sys.argv[1:])
+            )
+            if problem:
+                fix = f"python {sys.argv[0]} --help lists the groups, --cfg job the keys"
+                sys.stderr.write(f"error: {problem}. Fix: {fix}\n")
+                raise SystemExit(EXIT_USER_ERROR)
+            return hydra_main(cfg_passthrough)
+
+        return entry
 
     return decorator
