@@ -185,6 +185,7 @@ CASES = [
     # recipes/demo.py (argparse flags)
     ("demo-epochs", "demo", ["--epochs", "0", "--out", "{empty}"], "--epochs=0"),
     ("demo-size", "demo", ["--size", "-1", "--out", "{empty}"], "--size=-1"),
+    ("demo-size-small", "demo", ["--size", "3", "--out", "{empty}"], "--size: dataset too small"),
     ("demo-members", "demo", ["--members", "0", "--out", "{empty}"], "--members=0"),
     ("demo-seed", "demo", ["--seed", "-1", "--out", "{empty}"], "--seed=-1"),
     ("demo-out-file", "demo", ["--out", "{bad}"], "--out='{bad}'"),

@@ -25,7 +25,7 @@ from torchrl_maple.settings import (
     int_list,
     name_list,
 )
-from torchrl_maple.validation import number_in, one_of, positive_int
+from torchrl_maple.validation import check_dataset_size, number_in, one_of, positive_int
 
 __all__ = [
     "check_behavior",
@@ -360,7 +360,8 @@ def check_treasure(cfg: DictConfig) -> None:
 
 
 def check_demo_args(args) -> None:
-    """``recipes/demo.py``'s flags: counts ``>= 1``, the seed ``>= 0``, a known env."""
+    """``recipes/demo.py``'s flags: counts ``>= 1``, the seed ``>= 0``, a known env, an output
+    folder and a dataset size that leaves the world model a holdout."""
     counts = ("batch_size", "size", "members", "epochs", "steps", "eval_episodes", "eval_every")
     for flag in (*counts, "threads"):
         if hasattr(args, flag):
@@ -369,5 +370,7 @@ def check_demo_args(args) -> None:
         check_seed("--seed", args.seed)
     if hasattr(args, "out"):
         _not_a_file("--out", args.out)
+    if hasattr(args, "size"):
+        check_dataset_size(args.size, path="--size")  # a holdout and training data
     if hasattr(args, "env"):
         check_env_id("--env", args.env, optional=False)
