@@ -63,7 +63,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument(
         "--wm-epochs", type=int, default=60, help="world model epochs (a fixed count: reproducible)"
     )
-    p.add_argument("--wm-seconds", type=float, default=300, help="world model time cap")
+    p.add_argument("--wm-seconds", type=float, default=900, help="world model time cap (a safety)")
     p.add_argument("--eval-episodes", type=int, default=3)
     p.add_argument("--eval-every", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
