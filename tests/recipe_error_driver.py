@@ -23,7 +23,7 @@ import traceback
 from pathlib import Path
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
-LIMIT = 30
+LIMIT = int(os.environ.get("RECIPE_DRIVER_LIMIT", "30"))
 
 
 class _Timeout(Exception):

@@ -10,11 +10,13 @@ The budget tests check ``budget.updates`` / ``budget.eval_episodes`` without a b
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
 ROOT = Path(__file__).resolve().parents[1]
 D = "dataset.path={data}"
@@ -318,3 +320,53 @@ def test_maple_runs_budget_updates_without_a_budget_group(maple_run):
     assert (s["epochs"], s["updates"], s["config"]["steps_per_epoch"]) == (3, 30, 10)
     assert [p["updates"] for p in s["curve"]] == [10, 20, 30]
     assert s["resolved_config"]["trainer"]["eval_episodes"] == 2 and s["budget"] is None
+
+
+FUZZ_BASE = {
+    "maple": [D],
+    "offline": [D],
+    "train_world_model": [D],
+    "benchmark": ["root={empty}/bench"],
+    "evaluate": ["run_dir={maple}"],
+    "hidden_states": ["run_dir={maple}"],
+    "collect": ["out={empty}/c.hdf5"],
+    "behavior": ["run_dir={empty}/behavior"],
+    "treasure": [],
+}
+FUZZ_SKIP = ("stage", "plan", "job", "logger.", "name", "task", "runs", "suite_envs")
+"""Internal keys, the logger group, names, and lists read only with a suite."""
+
+
+def _fuzz_cases(fill: dict) -> list:
+    """``key=abc`` for every numeric, boolean or list key of every recipe, ``key=nan`` for
+    every numeric one: each must be rejected."""
+    from torchrl_maple.validation import flatten_config
+
+    cases = []
+    for name, base in FUZZ_BASE.items():
+        args = [a.format(**fill) for a in base]
+        flat = flatten_config(OmegaConf.to_container(_compose(name, *args), resolve=False))
+        for key, value in flat.items():
+            if key.startswith(FUZZ_SKIP) or value is None or isinstance(value, (str, dict)):
+                continue
+            numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
+            for bad in ("abc", "nan") if numeric else ("abc",):
+                cases.append([f"{name}:{key}={bad}", name, [*args, f"{key}={bad}"]])
+    return cases
+
+
+@pytest.mark.slow
+def test_every_key_of_every_recipe_rejects_garbage(results, tmp_path):
+    """~300 cases (80 s): no key of any recipe lets ``abc`` or ``nan`` through to real work."""
+    _, fill = results
+    cases = _fuzz_cases(fill)
+    assert len(cases) > 200
+    (tmp_path / "cases.json").write_text(json.dumps(cases))
+    cmd = [sys.executable, str(ROOT / "tests" / "recipe_error_driver.py")]
+    cmd += [str(tmp_path / "cases.json"), str(tmp_path / "out.json")]
+    env = {**os.environ, "RECIPE_DRIVER_LIMIT": "10"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, cwd=tmp_path, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads((tmp_path / "out.json").read_text())
+    bad = {k: r for k, r in out.items() if r["code"] != 2 or "Fix: " not in r["stderr"]}
+    assert not bad, {k: (r["code"], r["stderr"][-300:]) for k, r in list(bad.items())[:5]}

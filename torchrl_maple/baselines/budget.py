@@ -47,6 +47,31 @@ def check_count(key: str, value) -> int | None:
     return int(value)
 
 
+def check_budget(budget: Mapping) -> None:
+    """Every entry of a budget, whichever algorithm runs: the top-level counts and
+    ``dataset_size``, each algorithm's counts and its ``trainer`` / ``world_model`` / ``algo``
+    overrides (:mod:`torchrl_maple.validation`'s section checks)."""
+    from torchrl_maple.validation import (
+        check_algo_config,
+        check_trainer_config,
+        check_world_model_config,
+    )
+
+    for key in ("updates", "eval_episodes", "dataset_size"):
+        check_count(f"budget.{key}", budget.get(key))
+    algos = budget.get("algos") or {}
+    if not isinstance(algos, Mapping):
+        raise ConfigError("budget.algos", algos, "must be a mapping algo -> entry", "or {}")
+    for name, entry in algos.items():
+        where = f"budget.algos.{name}"
+        entry = entry or {}
+        for key in PER_ALGO_KEYS:
+            check_count(f"{where}.{key}", entry.get(key))
+        check_trainer_config(entry.get("trainer") or {}, prefix=f"{where}.trainer")
+        check_world_model_config(entry.get("world_model") or {}, prefix=f"{where}.world_model")
+        check_algo_config(entry.get("algo") or {}, prefix=f"{where}.algo")
+
+
 def resolve_budget(budget: Mapping, algo: str) -> dict:
     """The budget of ``algo``: ``{name, updates, eval_every, eval_episodes, eval_max_steps,
     steps_per_epoch, batch_size, trainer, world_model, algo, dataset_size}`` (``None`` where
@@ -58,6 +83,7 @@ def resolve_budget(budget: Mapping, algo: str) -> dict:
         >>> r["updates"], r["eval_every"], r["eval_episodes"]
         (300, 5, None)
     """
+    check_budget(budget)
     algos = budget.get("algos") or {}
     name = _entry_key(algos, algo)
     if algos and name is None:

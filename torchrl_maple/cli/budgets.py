@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.baselines import BASELINES, maple_schedule, resolve_budget
-from torchrl_maple.baselines.budget import check_count
+from torchrl_maple.baselines.budget import check_budget, check_count
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.validation import positive_int
 
@@ -93,6 +93,7 @@ def apply_budget(cfg: DictConfig, overrides: Sequence[str] = ()) -> DictConfig:
     if cfg.get("budget") is not None:
         budget = OmegaConf.to_container(cfg.budget, resolve=True)
     given = _given(overrides)
+    check_budget(budget)
     _check_conflicts(cfg, budget, given)
     if budget.get("algos"):
         patch = _group_schedule(cfg, budget, given)
