@@ -184,6 +184,8 @@ CASES = [
     ("treasure-iterations", "treasure", ["adaptable.iterations=0"], "adaptable.iterations=0"),
     ("treasure-cells", "treasure", ["adaptable.num_cells=[]"], "adaptable.num_cells=[]"),
     ("treasure-eval", "treasure", ["eval.every=0"], "eval.every=0"),
+    ("treasure-clip", "treasure", ["ppo.clip_epsilon=-5"], "ppo.clip_epsilon=-5"),
+    ("treasure-penalty", "treasure", ["conservative.unknown_penalty=-1"], "conservative.unknown"),
     # recipes/demo.py (argparse flags)
     ("demo-epochs", "demo", ["--epochs", "0", "--out", "{empty}"], "--epochs=0"),
     ("demo-size", "demo", ["--size", "-1", "--out", "{empty}"], "--size=-1"),

@@ -355,6 +355,11 @@ def check_treasure(cfg: DictConfig) -> None:
     number_in("ppo.lr", ppo.get("lr", 1e-3), 0.0, open_low=True)
     number_in("ppo.gamma", ppo.get("gamma", 1.0), 0.0, 1.0, open_low=True)
     number_in("ppo.lmbda", ppo.get("lmbda", 0.95), 0.0, 1.0)
+    for name in ("clip_epsilon", "critic_coeff", "max_grad_norm"):
+        number_in(f"ppo.{name}", ppo.get(name, 1.0), 0.0, open_low=True)
+    number_in("ppo.entropy_coeff", ppo.get("entropy_coeff", 0.0), 0.0)
+    penalty = (plain.get("conservative") or {}).get("unknown_penalty", 0.0)
+    number_in("conservative.unknown_penalty", penalty, 0.0)
     _section(
         "adaptable", plain.get("adaptable") or {}, ("iterations", "hidden_size", "context_dim")
     )
