@@ -89,6 +89,7 @@ CASES = [
     ("offline-hparam-list", "offline", [D, "algo.hparams.hidden=[]"], "algo.hparams.hidden=[]"),
     ("offline-hparam-bool", "offline", [D, "algo.hparams.actor_cosine_schedule=2"], "algo.hparams"),
     ("offline-env-id", "offline", [D, "env_id=NoSuch-v0"], "env_id='NoSuch-v0'"),
+    ("offline-hparam-lr", "offline", [D, "algo.hparams.actor_lr=0"], "algo.hparams.actor_lr=0"),
     ("offline-env-mismatch", "offline", [D, "env_id=Hopper-v5"], "{data} [observations]"),
     ("offline-mismatch-bool", "offline", [D, "allow_env_mismatch=2"], "allow_env_mismatch=2"),
     # recipes/benchmark.py

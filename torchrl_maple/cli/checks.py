@@ -289,7 +289,7 @@ UNIT = ("gamma", "tau", "expectile")
 
 def check_hparams(algo: str, hparams: Mapping, prefix: str = "algo.hparams") -> None:
     """A baseline's hyper-parameters, each of the type of its default (CORL's): switches
-    boolean, widths lists of ints >= 1, counts ints >= 1, rates finite and >= 0."""
+    boolean, widths lists of ints >= 1, counts ints >= 1, learning rates > 0, others >= 0."""
     from torchrl_maple.baselines.losses import DEFAULTS
 
     defaults = DEFAULTS.get(algo, {})
@@ -305,6 +305,8 @@ def check_hparams(algo: str, hparams: Mapping, prefix: str = "algo.hparams") -> 
             positive_int(key, value)
         elif name in UNIT:
             number_in(key, value, 0.0, 1.0, open_low=True)
+        elif name.endswith("lr"):
+            number_in(key, value, 0.0, open_low=True)
         else:
             number_in(key, value, 0.0)
 
