@@ -10,10 +10,10 @@
 4. deployment in the real env, a table of return and D4RL normalized score (last and best),
    ``learning_curves.png`` and ``summary.json``; all under ``outputs/demo/`` (``--out``).
 
-Hopper rather than HalfCheetah: at this budget (7,000 updates) both algorithms stand still on
+Hopper rather than HalfCheetah: at this budget (12,000 updates) both algorithms stand still on
 HalfCheetah medium, while on Hopper they leave standing still (README: Speed, the demo).
 
-    .venv/bin/python recipes/demo.py                 # ~8 min on 2 cores
+    .venv/bin/python recipes/demo.py                 # ~7 min on 2 cores
     .venv/bin/python recipes/demo.py --epochs 4 --steps 50 --size 10000   # a quicker look
     .venv/bin/python recipes/demo.py --env HalfCheetah-v5                 # another medium task
 
@@ -58,7 +58,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--algos", nargs="+", default=["maple", "mopo"], choices=["maple", "mopo"])
     p.add_argument("--size", type=int, default=20_000, help="transitions in the dataset")
     p.add_argument("--members", type=int, default=7, help="ensemble members (paper: 20)")
-    p.add_argument("--epochs", type=int, default=14, help="policy epochs (paper: 1000)")
+    p.add_argument("--epochs", type=int, default=24, help="policy epochs (paper: 1000)")
     p.add_argument("--steps", type=int, default=500, help="SAC steps per epoch (paper: 1000)")
     p.add_argument(
         "--wm-epochs", type=int, default=60, help="world model epochs (a fixed count: reproducible)"
