@@ -50,13 +50,13 @@ def evaluate_one(cfg: DictConfig) -> dict:
     path = Path(policy.run_dir) / "eval" / f"{name}.json"
     atomic_write_json(result, path, indent=2)
     log.info(
-        "%s in %s (%s): return %.1f +- %.1f, normalized %s -> %s",
+        "%s in %s (%s): return %.1f +- %.1f, normalized %s -> %s",  # score None: no D4RL ref
         result["algo"],
         result["env_id"],
         result["perturb_name"],
         result["return"],
         result["return_std"],
-        result["normalized_score"],
+        "n/a" if result["normalized_score"] is None else f"{result['normalized_score']:.2f}",
         path,
     )
     return result

@@ -15,6 +15,7 @@ target updater and the policy that is deployed. Hyper-parameters: ``docs/baselin
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import torch
@@ -137,7 +138,9 @@ def make_baseline(
     low, high = float(action_bounds[0]), float(action_bounds[1])
     norm = dict(obs_mean=obs_mean, obs_std=obs_std)
     builder = {"iql": _iql, "cql": _cql, "td3bc": _td3bc, "bc": _bc}[name]
-    baseline = builder(obs_dim, action_dim, low, high, norm, hp)
+    with warnings.catch_warnings():  # TorchRL's notice about its own target-parameter names
+        warnings.filterwarnings("ignore", message=".*wasn't part of the annotations.*")
+        baseline = builder(obs_dim, action_dim, low, high, norm, hp)
     baseline.hparams = hp
     return baseline
 
