@@ -5,15 +5,26 @@ A recipe's ``seed``, ``threads``, ``device``, ``precision`` and on/off switches 
 there in a raw traceback, after the dataset was read or the world model trained. These
 functions raise :class:`~torchrl_maple.errors.ConfigError` first, each naming the key, its value
 and what to write instead. Lists of counts (``seeds``, ``pca_steps``) and names (``tasks``,
-``algos``) are checked with :func:`int_list` and :func:`name_list`.
+``algos``) are checked with :func:`~torchrl_maple.validation.int_list` and
+:func:`~torchrl_maple.validation.name_list`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from torchrl_maple.errors import ConfigError, UnknownNameError
-from torchrl_maple.validation import _is_int, positive_int
+from torchrl_maple.errors import ConfigError
+from torchrl_maple.validation import _is_int, int_list, name_list, one_of, positive_int
+
+__all__ = [
+    "check_bool",
+    "check_device",
+    "check_precision_setting",
+    "check_run_settings",
+    "check_seed",
+    "int_list",
+    "name_list",
+]
 
 RUN_SETTINGS = ("seed", "threads", "device", "precision")
 """The settings :func:`check_run_settings` knows, besides the on/off switches it is given."""
@@ -59,10 +70,7 @@ def check_precision_setting(key: str, value) -> None:
     """``bf16`` or ``fp32`` (:data:`torchrl_maple.precision.PRECISIONS`)."""
     from torchrl_maple.precision import PRECISIONS
 
-    if value not in PRECISIONS:
-        raise UnknownNameError(
-            key, value, f"unknown precision; choose one of {list(PRECISIONS)}", f"{key}=bf16"
-        )
+    one_of(key, value, PRECISIONS)
 
 
 def check_run_settings(cfg: Mapping, switches: Sequence[str] = ("progress", "resume")) -> None:
@@ -79,47 +87,3 @@ def check_run_settings(cfg: Mapping, switches: Sequence[str] = ("progress", "res
     for name in switches:
         if name in cfg:
             check_bool(name, cfg[name])
-
-
-def int_list(
-    key: str,
-    value,
-    *,
-    minimum: int = 0,
-    maximum: int | None = None,
-    unique: bool = True,
-    example: str | None = None,
-) -> list[int]:
-    """A non-empty list of integers in ``[minimum, maximum]``, without repeats (``unique``)."""
-    example = example or f"{key}=[{minimum},{minimum + 1}]"
-    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
-        raise ConfigError(key, value, "must be a non-empty list of integers", example)
-    for item in value:
-        if not _is_int(item) or item < minimum or (maximum is not None and item > maximum):
-            span = f"[{minimum}, {'inf' if maximum is None else maximum}]"
-            raise ConfigError(key, list(value), f"{item!r} is not an integer in {span}", example)
-    _no_repeats(key, value, unique)
-    return [int(v) for v in value]
-
-
-def name_list(key: str, value, choices: Sequence[str] | None = None, example: str = "") -> list:
-    """A non-empty list of names (of ``choices`` when given), without repeats."""
-    fix = example or (f"{key}=[{','.join(map(str, list(choices)[:2]))}]" if choices else None)
-    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
-        raise ConfigError(key, value, "must be a non-empty list", fix)
-    if choices is not None:
-        bad = [v for v in value if v not in choices]
-        if bad:
-            raise UnknownNameError(
-                key, list(value), f"unknown {bad}; choose from {list(choices)}", fix
-            )
-    _no_repeats(key, value, True)
-    return list(value)
-
-
-def _no_repeats(key: str, value, unique: bool) -> None:
-    seen = [v for i, v in enumerate(value) if v in list(value)[:i]]
-    if unique and seen:
-        raise ConfigError(
-            key, list(value), f"names {seen[0]!r} more than once", "list each entry once"
-        )

@@ -22,7 +22,7 @@ sees hydra).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -81,13 +81,53 @@ def one_of(key: str, value, choices, *, optional: bool = False) -> None:
         raise UnknownNameError(key, value, f"unknown; choose one of {list(choices)}", fix)
 
 
-def _int_list(key: str, value) -> None:
-    if not isinstance(value, (list, tuple)) or not value:
+def int_list(
+    key: str,
+    value,
+    *,
+    minimum: int = 0,
+    maximum: int | None = None,
+    unique: bool = True,
+    example: str | None = None,
+) -> list[int]:
+    """A non-empty list of integers in ``[minimum, maximum]``, without repeats (``unique``)."""
+    example = example or f"{key}=[{minimum},{minimum + 1}]"
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
+        raise ConfigError(key, value, "must be a non-empty list of integers", example)
+    for item in value:
+        if not _is_int(item) or item < minimum or (maximum is not None and item > maximum):
+            span = f"[{minimum}, {'inf' if maximum is None else maximum}]"
+            raise ConfigError(key, list(value), f"{item!r} is not an integer in {span}", example)
+    _no_repeats(key, value, unique)
+    return [int(v) for v in value]
+
+
+def name_list(key: str, value, choices: Sequence[str] | None = None, example: str = "") -> list:
+    """A non-empty list of names (of ``choices`` when given), without repeats."""
+    fix = example or (f"{key}=[{','.join(map(str, list(choices)[:2]))}]" if choices else None)
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
+        raise ConfigError(key, value, "must be a non-empty list", fix)
+    if choices is not None:
+        bad = [v for v in value if v not in choices]
+        if bad:
+            raise UnknownNameError(
+                key, list(value), f"unknown {bad}; choose from {list(choices)}", fix
+            )
+    _no_repeats(key, value, True)
+    return list(value)
+
+
+def _no_repeats(key: str, value, unique: bool) -> None:
+    seen = [v for i, v in enumerate(value) if v in list(value)[:i]]
+    if unique and seen:
         raise ConfigError(
-            key, value, "must be a non-empty list of layer widths", f"{key}=[256,256]"
+            key, list(value), f"names {seen[0]!r} more than once", "list each entry once"
         )
-    for i, width in enumerate(value):
-        positive_int(f"{key}[{i}]", width)
+
+
+def layer_widths(key: str, value, example: str | None = None) -> list[int]:
+    """A network's hidden widths: a non-empty list of integers ``>= 1`` (repeats allowed)."""
+    return int_list(key, value, minimum=1, unique=False, example=example or f"{key}=[256,256]")
 
 
 # --------------------------------------------------------------------------- config sections
@@ -128,7 +168,7 @@ def check_algo_config(algo: Mapping, env_id: str | None = None, prefix: str = "a
         positive_int(f"{prefix}.context_dim", algo.get("context_dim"))
     for name in ("actor_hidden", "critic_hidden"):
         if name in algo:
-            _int_list(f"{prefix}.{name}", algo[name])
+            layer_widths(f"{prefix}.{name}", algo[name])
     positive_int(f"{prefix}.horizon", algo.get("horizon"), optional=True)
     number_in(f"{prefix}.penalty_coef", algo.get("penalty_coef"), 0.0, optional=True)
     number_in(f"{prefix}.penalty_clip", algo.get("penalty_clip"), 0.0, optional=True)

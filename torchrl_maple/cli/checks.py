@@ -25,7 +25,13 @@ from torchrl_maple.settings import (
     int_list,
     name_list,
 )
-from torchrl_maple.validation import check_dataset_size, number_in, one_of, positive_int
+from torchrl_maple.validation import (
+    check_dataset_size,
+    layer_widths,
+    number_in,
+    one_of,
+    positive_int,
+)
 
 __all__ = [
     "check_behavior",
@@ -270,9 +276,7 @@ def _section(key: str, section: Mapping, ints: tuple = (), nonneg: tuple = ()) -
     ``ints`` integers >= 1, the ``nonneg`` integers >= 0."""
     for name, value in section.items():
         if isinstance(value, list):
-            int_list(
-                f"{key}.{name}", value, minimum=1, unique=False, example=f"{key}.{name}=[64,64]"
-            )
+            layer_widths(f"{key}.{name}", value, example=f"{key}.{name}=[64,64]")
         else:
             number_in(f"{key}.{name}", value)
     for name in ints:
@@ -300,7 +304,7 @@ def check_hparams(algo: str, hparams: Mapping, prefix: str = "algo.hparams") -> 
         elif isinstance(default, bool):
             check_bool(key, value)
         elif isinstance(default, list):
-            int_list(key, value, minimum=1, unique=False, example=f"{key}=[256,256]")
+            layer_widths(key, value)
         elif isinstance(default, int):
             positive_int(key, value)
         elif name in UNIT:
