@@ -67,6 +67,7 @@ def make_offline_trainer(cfg: DictConfig, dataset, env_id: str, out: Path, budge
         obs_mean=stats.obs_mean,
         obs_std=stats.obs_std,
         hparams=OmegaConf.to_container(cfg.algo.hparams, resolve=True),
+        seed=int(cfg.seed),
     )
     config = OfflineConfig(
         updates=budget["updates"],

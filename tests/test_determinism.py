@@ -1,5 +1,6 @@
 """Same seed, same run: two recipe runs with one seed give identical parameters (world model,
-actor, critics, GRUs, alpha) and an identical summary; another seed gives other parameters."""
+actor, critics, GRUs, alpha; a baseline's networks) and an identical summary; another seed gives
+other parameters."""
 
 from __future__ import annotations
 
@@ -15,14 +16,17 @@ from torchrl_maple.io import load_torch_file
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run(path: Path, out: Path, seed: int) -> None:
+def _run(path: Path, out: Path, seed: int, algo: str = "maple") -> None:
+    if algo == "maple":
+        recipe, args = "maple.py", ["+experiment=smoke", "trainer.epochs=1"]
+    else:
+        recipe, args = "offline.py", [f"algo={algo}", "budget=smoke"]
     cmd = [
         sys.executable,
-        str(ROOT / "recipes" / "maple.py"),
-        "+experiment=smoke",
+        str(ROOT / "recipes" / recipe),
+        *args,
         f"dataset.path={path}",
         f"seed={seed}",
-        "trainer.epochs=1",
         "progress=false",
         f"hydra.run.dir={out}",
     ]
@@ -46,6 +50,8 @@ def _tensors(obj, prefix: str = "") -> dict[str, torch.Tensor]:
 def _state(run: Path) -> dict[str, torch.Tensor]:
     state = {}
     for name in ("world_model.pt", "checkpoints/checkpoint.pt"):
+        if not (run / name).exists():  # a baseline has no world model
+            continue
         payload = load_torch_file(run / name)  # checksum checked, the sealed payload
         state.update(_tensors(payload, name))
     return state
@@ -71,3 +77,17 @@ def test_same_seed_gives_identical_parameters_and_summary(halfcheetah_5k, tmp_pa
     assert "last_return" in _summary(tmp_path / "a")
     floats = [k for k in a if a[k].is_floating_point() and a[k].numel() > 100]
     assert any(not torch.equal(a[k], c[k]) for k in floats)  # another seed: other weights
+
+
+def test_same_seed_gives_identical_baseline_weights_and_summary(halfcheetah_5k, tmp_path):
+    """The networks are initialised after the seed: IQL's actor, critic and value included."""
+    path, _ = halfcheetah_5k
+    for name, seed in (("a", 5), ("b", 5), ("c", 6)):
+        _run(path, tmp_path / name, seed, algo="iql")
+    a, b, c = (_state(tmp_path / n) for n in "abc")
+    assert a.keys() == b.keys() and len(a) > 10
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    assert _summary(tmp_path / "a") == _summary(tmp_path / "b")
+    floats = [k for k in a if a[k].is_floating_point() and a[k].numel() > 100]
+    assert any(not torch.equal(a[k], c[k]) for k in floats)

@@ -126,8 +126,12 @@ def make_baseline(
     obs_mean: torch.Tensor | None = None,
     obs_std: torch.Tensor | None = None,
     hparams: dict | None = None,
+    seed: int | None = None,
 ) -> Baseline:
     """Build baseline ``name`` (``iql``, ``cql``, ``td3bc``, ``bc``) with CORL's defaults.
+
+    ``seed`` seeds torch's global generator before the networks are initialised, so that one
+    seed gives one set of initial weights (``None``: the generator as it stands).
 
     Examples:
         >>> b = make_baseline("td3bc", 3, 1, action_bounds=(-2.0, 2.0))
@@ -138,6 +142,8 @@ def make_baseline(
     low, high = float(action_bounds[0]), float(action_bounds[1])
     norm = dict(obs_mean=obs_mean, obs_std=obs_std)
     builder = {"iql": _iql, "cql": _cql, "td3bc": _td3bc, "bc": _bc}[name]
+    if seed is not None:
+        torch.manual_seed(int(seed))
     with warnings.catch_warnings():  # TorchRL's notice about its own target-parameter names
         warnings.filterwarnings("ignore", message=".*wasn't part of the annotations.*")
         baseline = builder(obs_dim, action_dim, low, high, norm, hp)
