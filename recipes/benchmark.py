@@ -7,8 +7,10 @@
 Collects the missing datasets (``recipes/collect.py``'s machinery, 200,000 transitions at
 budget=cpu), trains one world model per (task, seed, ensemble setting), runs every algorithm
 (``recipes/maple.py`` / ``recipes/offline.py``) as launcher jobs with one torch thread each,
-and writes ``DIR/<task>/<algo>/seed_<S>/summary.json`` and the report ``DIR/report``. A rerun
-skips finished runs and resumes killed ones from their checkpoints.
+and writes ``DIR/<task>/<algo>/seed_<S>/summary.json`` and the report ``DIR/report``. Two
+launches (``sweep.schedule``): the world models with the model-free runs, then the model-based
+runs, costliest first in each. A rerun skips finished runs and resumes killed ones from their
+checkpoints.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from torchrl_maple.baselines.sweep import (
     execute,
     parse_task,
     run_jobs,
+    schedule,
     world_model_jobs,
 )
 from torchrl_maple.cli import check_benchmark, recipe
@@ -123,10 +126,8 @@ def plan_and_run(cfg: DictConfig) -> dict:
         dataset_dir,
         RECIPES,
     )
-    stages = {
-        "world_models": world_model_jobs(*common, wm_args),
-        "runs": run_jobs(*common, run_args),
-    }
+    runs = run_jobs(*common, run_args)
+    stages = schedule(world_model_jobs(*common, wm_args), runs)
     for stage, jobs in stages.items():
         launch(stage, jobs, cfg, launcher)
     jobs = [j for js in stages.values() for j in js]
@@ -138,7 +139,7 @@ def plan_and_run(cfg: DictConfig) -> dict:
         "seconds": time.perf_counter() - t0,
         "budget": budget.get("name"),
     }
-    if cfg.report and any(j.finished() for j in stages["runs"]):
+    if cfg.report and any(j.finished() for j in runs):
         from torchrl_maple.report import write_report
 
         summary["report"] = {k: str(v) for k, v in write_report(root, root / "report").items()}

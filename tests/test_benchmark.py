@@ -159,3 +159,26 @@ def test_a_job_is_skipped_when_finished_and_resumed_when_it_has_a_checkpoint(tmp
     failing = Job("t/b/seed_0", [str(script)], str(tmp_path / "b"), str(tmp_path / "b" / "s"))
     out = execute(failing)
     assert out["status"] == "failed" and "IndexError" in Path(out["log"]).read_text()
+
+
+def test_schedule_runs_model_free_jobs_beside_the_world_models_costliest_first(tmp_path):
+    """World models and the baselines share the first launch; MAPLE/MOPO wait for the second."""
+    from torchrl_maple.baselines.sweep import run_jobs, schedule, world_model_jobs
+
+    args = (tmp_path, ["hopper-medium"], ["bc", "maple", "cql", "mopo", "iql"], [0], tmp_path)
+
+    def common(_):
+        return []
+
+    first, second = schedule(
+        world_model_jobs(*args, "recipes", common), run_jobs(*args, "recipes", common)
+    ).values()
+    names = [j.name.split("/", 1)[1] for j in first]
+    assert names == [
+        "cql/seed_0",
+        "world_model/maple/seed_0",
+        "iql/seed_0",
+        "world_model/mopo/seed_0",
+        "bc/seed_0",
+    ]
+    assert [j.name for j in second] == ["hopper-medium/maple/seed_0", "hopper-medium/mopo/seed_0"]

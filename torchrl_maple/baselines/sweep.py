@@ -10,6 +10,10 @@ two through a hydra launcher (one job per command line, one torch thread each):
    ``<root>/<task>/world_models/<setting>/seed_<S>/world_model.pt``;
 3. runs: ``<root>/<task>/<algo>/seed_<S>/summary.json``.
 
+:func:`schedule` launches stages 2 and 3 as two multiruns: the world models together with the
+model-free runs (which need no world model, so no core waits while the ensembles train), then
+the model-based runs; each costliest first, so that a long job does not start last.
+
 A job whose ``summary.json`` (or ``world_model.pt``) exists is finished and skipped; a job with
 a checkpoint is resumed (``resume=true``).
 """
@@ -80,6 +84,43 @@ def check_sweep(tasks, algos, seeds) -> None:
 def dataset_path(dataset_dir: str | os.PathLike, task: str) -> Path:
     family, quality, _ = parse_task(task)
     return Path(dataset_dir) / f"{family}-{quality}-v5.hdf5"
+
+
+RELATIVE_COST = {
+    "world_model/maple": 30,
+    "world_model/mopo": 15,
+    "maple": 100,
+    "mopo_loose": 60,
+    "cql": 75,
+    "mopo": 35,
+    "td3bc": 35,
+    "iql": 30,
+    "bc": 6,
+}
+"""CPU minutes of one job at ``budget=cpu`` on the 2-core machine of docs/baselines.md (rounded);
+only their order matters: :func:`schedule` starts the costliest jobs first."""
+
+
+def job_cost(job: Job) -> float:
+    """:data:`RELATIVE_COST` of a world-model job (by setting) or a run (by algo); 0 if unknown."""
+    if "world_model" in job.name:
+        key = f"world_model/{job.name.split('/')[2]}"
+    else:
+        key = job.meta.get("algo", "")
+    return RELATIVE_COST.get(key, 0)
+
+
+def schedule(world_models: list[Job], runs: list[Job]) -> dict[str, list[Job]]:
+    """The two launches: ``world_models`` (the ensembles and every model-free run, which can
+    run while the ensembles train) and ``runs`` (the model-based runs, which read them); each
+    sorted costliest first (a stable sort: equal costs keep their task and seed order)."""
+    free = [j for j in runs if j.meta.get("algo") not in MODEL_BASED]
+    based = [j for j in runs if j.meta.get("algo") in MODEL_BASED]
+
+    def order(jobs: list[Job]) -> list[Job]:
+        return sorted(jobs, key=job_cost, reverse=True)
+
+    return {"world_models": order([*world_models, *free]), "runs": order(based)}
 
 
 def world_model_jobs(root, tasks, algos, seeds, dataset_dir, recipes, common) -> list[Job]:
