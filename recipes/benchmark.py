@@ -15,6 +15,7 @@ checkpoints.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import sys
@@ -71,10 +72,13 @@ def _forwarded(hydra_cfg) -> tuple[list[str], list[str]]:
 
 def launch(stage: str, jobs: list[Job], cfg: DictConfig, launcher: list[str]) -> None:
     """Run the unfinished ``jobs`` as one hydra multirun (``stage=job``) on the launcher."""
-    todo = [j for j in jobs if not j.finished()]
+    todo = [j for j in jobs if not j.finished() and not j.running_elsewhere()]
     if not todo:
         return
     root = Path(cfg.root)
+    # one plan file per job list: two sweeps on one root never read each other's plan
+    digest = hashlib.sha1("\n".join(j.name for j in todo).encode()).hexdigest()[:10]
+    stage = f"{stage}-{digest}"
     plan = root / ".benchmark" / f"{stage}.json"
     atomic_write_json([j.to_dict() for j in todo], plan)
     choice = HydraConfig.get().runtime.choices["hydra/launcher"]
@@ -131,10 +135,15 @@ def plan_and_run(cfg: DictConfig) -> dict:
     for stage, jobs in stages.items():
         launch(stage, jobs, cfg, launcher)
     jobs = [j for js in stages.values() for j in js]
-    failed = [j for j in jobs if not j.finished()]
+    busy = [j for j in jobs if not j.finished() and j.running_elsewhere()]
+    failed = [j for j in jobs if not j.finished() and j not in busy]
+    if busy:
+        names = ", ".join(j.name for j in busy)
+        print(f"[benchmark] {len(busy)} jobs run in another sweep now (not started): {names}")
     summary = {
         "datasets_collected": collected,
         "jobs": len(jobs),
+        "busy": [j.name for j in busy],
         "failed": [{"name": j.name, "log": str(Path(j.directory) / "job.log")} for j in failed],
         "seconds": time.perf_counter() - t0,
         "budget": budget.get("name"),

@@ -182,3 +182,35 @@ def test_schedule_runs_model_free_jobs_beside_the_world_models_costliest_first(t
         "bc/seed_0",
     ]
     assert [j.name for j in second] == ["hopper-medium/maple/seed_0", "hopper-medium/mopo/seed_0"]
+
+
+def test_a_job_that_another_sweep_runs_is_left_to_it(tmp_path):
+    """The job's lock is held (by a sleeping second process): ``execute`` does not start it."""
+    from torchrl_maple.baselines.sweep import Job, execute
+
+    script = tmp_path / "recipe.py"
+    script.write_text("import sys, pathlib\npathlib.Path(sys.argv[1]).write_text('ran')\n")
+    done = tmp_path / "run" / "summary.json"
+    job = Job("t/a/seed_0", [str(script), str(done)], str(tmp_path / "run"), str(done))
+    (tmp_path / "run").mkdir()
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import fcntl, sys, time\n"
+            "f = open(sys.argv[1], 'a'); fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True)\n"
+            "time.sleep(60)",
+            str(tmp_path / "run" / ".job.lock"),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert job.running_elsewhere()
+        assert execute(job)["status"] == "busy" and not done.exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    assert not job.running_elsewhere()  # the lock dies with its process
+    assert execute(job)["status"] == "done" and done.read_text() == "ran"

@@ -15,11 +15,14 @@ model-free runs (which need no world model, so no core waits while the ensembles
 the model-based runs; each costliest first, so that a long job does not start last.
 
 A job whose ``summary.json`` (or ``world_model.pt``) exists is finished and skipped; a job with
-a checkpoint is resumed (``resume=true``).
+a checkpoint is resumed (``resume=true``). A job holds a lock on ``<directory>/.job.lock``
+while it runs, so two sweeps on one root (say, two drivers of different algos) never run the
+same job twice: the second skips it as ``busy``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -50,6 +53,11 @@ class Job:
 
     def finished(self) -> bool:
         return os.path.isfile(self.done_file)
+
+    def running_elsewhere(self) -> bool:
+        """Whether another process holds this job's lock (it is running now)."""
+        with job_lock(self) as held:
+            return not held
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -188,22 +196,51 @@ def run_jobs(root, tasks, algos, seeds, dataset_dir, recipes, common) -> list[Jo
     return jobs
 
 
+@contextlib.contextmanager
+def job_lock(job: Job):
+    """Hold ``<directory>/.job.lock`` (``fcntl.flock``, released when the process ends, even
+    when it is killed); yields whether it was taken (False: another process holds it)."""
+    try:
+        import fcntl
+    except ImportError:  # no POSIX locks (Windows): no protection against a second sweep
+        yield True
+        return
+    os.makedirs(job.directory, exist_ok=True)
+    with open(os.path.join(job.directory, ".job.lock"), "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def execute(job: Job) -> dict:
     """Run ``job`` in a subprocess with one torch thread (log: ``<directory>/job.log``).
 
-    Returns ``{"name", "status": "skipped" | "done" | "failed", "returncode", "log"}``; never
-    raises for a failed run, so that one bad run does not stop the launcher's other jobs.
+    Returns ``{"name", "status": "skipped" | "busy" | "done" | "failed", "returncode", "log"}``
+    (``busy``: another sweep runs it now); never raises for a failed run, so that one bad run
+    does not stop the launcher's other jobs.
     """
     if job.finished():
         return {"name": job.name, "status": "skipped", "returncode": 0, "log": None}
-    os.makedirs(job.directory, exist_ok=True)
-    argv = list(job.argv)
-    if job.resume_file and os.path.isfile(job.resume_file):
-        argv.append("resume=true")
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     log = os.path.join(job.directory, "job.log")
-    with open(log, "a") as f:
-        proc = subprocess.run([sys.executable, *argv], stdout=f, stderr=subprocess.STDOUT, env=env)
+    with job_lock(job) as held:
+        if not held:
+            return {"name": job.name, "status": "busy", "returncode": 0, "log": log}
+        if job.finished():  # finished by the sweep that held the lock a moment ago
+            return {"name": job.name, "status": "skipped", "returncode": 0, "log": None}
+        argv = list(job.argv)
+        if job.resume_file and os.path.isfile(job.resume_file):
+            argv.append("resume=true")
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        with open(log, "a") as f:
+            proc = subprocess.run(
+                [sys.executable, *argv], stdout=f, stderr=subprocess.STDOUT, env=env
+            )
     ok = proc.returncode == 0 and job.finished()
     return {
         "name": job.name,
