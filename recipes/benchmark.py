@@ -10,7 +10,8 @@ budget=cpu), trains one world model per (task, seed, ensemble setting), runs eve
 and writes ``DIR/<task>/<algo>/seed_<S>/summary.json`` and the report ``DIR/report``. Two
 launches (``sweep.schedule``): the world models with the model-free runs, then the model-based
 runs, costliest first in each. A rerun skips finished runs and resumes killed ones from their
-checkpoints.
+checkpoints. ``python -m torchrl_maple.baselines.status DIR`` shows where a sweep stands (the
+driver prints it at its end too).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from torchrl_maple.baselines import resolve_budget
+from torchrl_maple.baselines.status import format_status, sweep_status
 from torchrl_maple.baselines.sweep import (
     Job,
     dataset_path,
@@ -135,6 +137,7 @@ def plan_and_run(cfg: DictConfig) -> dict:
     for stage, jobs in stages.items():
         launch(stage, jobs, cfg, launcher)
     jobs = [j for js in stages.values() for j in js]
+    print(format_status(sweep_status(root)))  # every job of the root, this sweep's and others'
     busy = [j for j in jobs if not j.finished() and j.running_elsewhere()]
     failed = [j for j in jobs if not j.finished() and j not in busy]
     if busy:

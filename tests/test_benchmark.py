@@ -214,3 +214,59 @@ def test_a_job_that_another_sweep_runs_is_left_to_it(tmp_path):
         holder.wait()
     assert not job.running_elsewhere()  # the lock dies with its process
     assert execute(job)["status"] == "done" and done.read_text() == "ran"
+
+
+def test_status_names_each_jobs_state_and_last_score(tmp_path, capsys):
+    from torchrl_maple.baselines import status
+
+    def run(algo, seed=0):
+        d = tmp_path / "hopper-medium" / algo / f"seed_{seed}"
+        d.mkdir(parents=True)
+        return d
+
+    summary = {"last_normalized_score": 41.25, "best_normalized_score": 50.5, "updates": 5000}
+    (run("bc") / "summary.json").write_text(json.dumps({**summary, "seconds": {"total": 120}}))
+    stopped = run("iql")
+    (stopped / "checkpoints").mkdir()
+    (stopped / "checkpoints" / "checkpoint.pt").write_bytes(b"x")
+    scalars = stopped / "logs" / "iql" / "scalars" / "eval"
+    scalars.mkdir(parents=True)
+    (scalars / "normalized_score.csv").write_text("1,12.5\n2,17.25\n")
+    (run("cql") / "job.log").write_text("Traceback (most recent call last):\n  ...\nKeyError: x\n")
+    (run("td3bc") / "job.log").write_text("starting\n")
+    wm = tmp_path / "hopper-medium" / "world_models" / "maple" / "seed_0"
+    wm.mkdir(parents=True)
+    (wm / "world_model.pt").write_bytes(b"x")
+    busy = run("maple")
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import fcntl, sys, time\n"
+            "f = open(sys.argv[1], 'a'); fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True)\n"
+            "time.sleep(60)",
+            str(busy / ".job.lock"),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        rows = {r["algo"]: r for r in status.main([str(tmp_path)])}
+    finally:
+        holder.kill()
+        holder.wait()
+    states = {a: r["state"] for a, r in rows.items()}
+    assert states == {
+        "bc": "finished",
+        "iql": "stopped",
+        "cql": "failed",
+        "td3bc": "started",
+        "maple": "running",
+        "world_model/maple": "finished",
+    }
+    assert (rows["bc"]["last"], rows["bc"]["best"], rows["bc"]["updates"]) == (41.25, 50.5, 5000)
+    assert (rows["iql"]["eval_epoch"], rows["iql"]["last"]) == (2, 17.25)
+    out = capsys.readouterr().out
+    assert "2 finished, 1 running, 1 stopped, 1 started, 1 failed" in out
+    assert "last evaluation at epoch 2" in out and "5000 updates, 2 min" in out
