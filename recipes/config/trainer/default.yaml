@@ -14,4 +14,4 @@ refresh_every: 4            # epochs between re-inferring the offline hidden sta
 eval_every: 1
 eval_episodes: 10
 eval_max_steps: null        # null: the env's time limit
-checkpoint_every: 10
+checkpoint_every: 1         # epochs between checkpoints (~7 MB each): a killed run loses one epoch at most
