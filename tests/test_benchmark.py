@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -184,6 +185,29 @@ def test_schedule_runs_model_free_jobs_beside_the_world_models_costliest_first(t
     assert [j.name for j in second] == ["hopper-medium/maple/seed_0", "hopper-medium/mopo/seed_0"]
 
 
+@contextlib.contextmanager
+def _lock_held_by_another_process(path):
+    """A second Python process holds ``fcntl.flock`` on ``path`` until the block ends."""
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import fcntl, sys, time\n"
+            "f = open(sys.argv[1], 'a'); fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True)\n"
+            "time.sleep(60)",
+            str(path),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        yield
+    finally:
+        holder.kill()
+        holder.wait()
+
+
 def test_a_job_that_another_sweep_runs_is_left_to_it(tmp_path):
     """The job's lock is held (by a sleeping second process): ``execute`` does not start it."""
     from torchrl_maple.baselines.sweep import Job, execute
@@ -193,25 +217,9 @@ def test_a_job_that_another_sweep_runs_is_left_to_it(tmp_path):
     done = tmp_path / "run" / "summary.json"
     job = Job("t/a/seed_0", [str(script), str(done)], str(tmp_path / "run"), str(done))
     (tmp_path / "run").mkdir()
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            "import fcntl, sys, time\n"
-            "f = open(sys.argv[1], 'a'); fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True)\n"
-            "time.sleep(60)",
-            str(tmp_path / "run" / ".job.lock"),
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert holder.stdout.readline().strip() == "held"
+    with _lock_held_by_another_process(tmp_path / "run" / ".job.lock"):
         assert job.running_elsewhere()
         assert execute(job)["status"] == "busy" and not done.exists()
-    finally:
-        holder.kill()
-        holder.wait()
     assert not job.running_elsewhere()  # the lock dies with its process
     assert execute(job)["status"] == "done" and done.read_text() == "ran"
 
@@ -238,24 +246,8 @@ def test_status_names_each_jobs_state_and_last_score(tmp_path, capsys):
     wm.mkdir(parents=True)
     (wm / "world_model.pt").write_bytes(b"x")
     busy = run("maple")
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            "import fcntl, sys, time\n"
-            "f = open(sys.argv[1], 'a'); fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True)\n"
-            "time.sleep(60)",
-            str(busy / ".job.lock"),
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert holder.stdout.readline().strip() == "held"
+    with _lock_held_by_another_process(busy / ".job.lock"):
         rows = {r["algo"]: r for r in status.main([str(tmp_path)])}
-    finally:
-        holder.kill()
-        holder.wait()
     states = {a: r["state"] for a, r in rows.items()}
     assert states == {
         "bc": "finished",
