@@ -252,7 +252,10 @@ def test_resume_is_strict_logs_and_cleans_up(pendulum, tmp_path, caplog):
     with pytest.raises(ConfigError, match="epochs: 1 is below the checkpoint's epoch 2"):
         short = {**config, "trainer": {"lr": 3e-4, "epochs": 1}}
         _trainer(pendulum, tmp_path, hooks(short, True), epochs=1).train()
-    longer = {"trainer": {"lr": 3e-4, "epochs": 5}, "progress": False}  # allowed differences
+    longer = {  # allowed differences: more epochs, progress, the checkpoint cadence
+        "trainer": {"lr": 3e-4, "epochs": 5, "checkpoint_every": 1},
+        "progress": False,
+    }
     with caplog.at_level(logging.INFO, logger="torchrl_maple.trainers.hooks"):
         summary = _trainer(pendulum, tmp_path, hooks(longer, True), epochs=5).train()
     assert "resumed from epoch 2" in caplog.text

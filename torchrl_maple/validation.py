@@ -390,6 +390,7 @@ RESUME_SAFE_KEYS = (
     "resume",
     "threads",
     "checkpoint_dir",
+    "trainer.checkpoint_every",
     "allow_env_mismatch",
 )
 """Config entries (and sections) a resume may change: they cannot change the result."""
