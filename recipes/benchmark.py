@@ -140,9 +140,6 @@ def plan_and_run(cfg: DictConfig) -> dict:
     print(format_status(sweep_status(root)))  # every job of the root, this sweep's and others'
     busy = [j for j in jobs if not j.finished() and j.running_elsewhere()]
     failed = [j for j in jobs if not j.finished() and j not in busy]
-    if busy:
-        names = ", ".join(j.name for j in busy)
-        print(f"[benchmark] {len(busy)} jobs run in another sweep now (not started): {names}")
     summary = {
         "datasets_collected": collected,
         "jobs": len(jobs),

@@ -186,15 +186,16 @@ def test_schedule_runs_model_free_jobs_beside_the_world_models_costliest_first(t
 
 
 @contextlib.contextmanager
-def _lock_held_by_another_process(path):
-    """A second Python process holds ``fcntl.flock`` on ``path`` until the block ends."""
+def _lock_held_by_another_process(path, seconds: float = 60):
+    """A second Python process holds ``fcntl.flock`` on ``path`` until the block ends (or for
+    ``seconds``, when that is shorter)."""
     holder = subprocess.Popen(
         [
             sys.executable,
             "-c",
             "import fcntl, sys, time\n"
             "f = open(sys.argv[1], 'a'); fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True)\n"
-            "time.sleep(60)",
+            f"time.sleep({seconds})",
             str(path),
         ],
         stdout=subprocess.PIPE,
@@ -262,3 +263,19 @@ def test_status_names_each_jobs_state_and_last_score(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "2 finished, 1 running, 1 stopped, 1 started, 1 failed" in out
     assert "last evaluation at epoch 2" in out and "5000 updates, 2 min" in out
+    assert sorted(p.parent.name for p in tmp_path.rglob(".job.lock")) == ["seed_0"]  # maple's
+    assert (busy / ".job.lock").exists()  # the status view wrote no lock file of its own
+
+
+def test_a_lock_held_for_a_moment_does_not_skip_the_job(tmp_path):
+    """A probe (a status view, another sweep planning) holds the lock briefly: ``execute``
+    waits it out and runs the job instead of reporting it busy."""
+    from torchrl_maple.baselines.sweep import Job, execute
+
+    script = tmp_path / "recipe.py"
+    script.write_text("import sys, pathlib\npathlib.Path(sys.argv[1]).write_text('ran')\n")
+    done = tmp_path / "run" / "summary.json"
+    job = Job("t/a/seed_0", [str(script), str(done)], str(tmp_path / "run"), str(done))
+    (tmp_path / "run").mkdir()
+    with _lock_held_by_another_process(tmp_path / "run" / ".job.lock", seconds=0.5):
+        assert execute(job)["status"] == "done" and done.read_text() == "ran"

@@ -6,7 +6,7 @@ A sweep at ``budget=cpu`` runs for a day; this reads what its jobs leave on disk
 touching them, and prints for every ``DIR/<task>/<algo>/seed_<S>`` (and every world model):
 
 * ``state``: ``finished`` (``summary.json`` / ``world_model.pt``), ``running`` (another process
-  holds its ``.job.lock``: :func:`~torchrl_maple.baselines.sweep.job_lock`), ``stopped`` (a
+  holds its ``.job.lock``: :func:`~torchrl_maple.baselines.sweep.lock_held`), ``stopped`` (a
   checkpoint, nobody running it: the next sweep resumes it), ``started`` (a log, no
   checkpoint yet: the next sweep starts it again) or ``failed`` (its ``job.log`` ends in a
   traceback);
@@ -21,7 +21,7 @@ import csv
 import json
 from pathlib import Path
 
-from torchrl_maple.baselines.sweep import Job
+from torchrl_maple.baselines.sweep import lock_held
 
 STATES = ("finished", "running", "stopped", "started", "failed")
 
@@ -50,7 +50,7 @@ def job_state(directory: Path, done_file: str) -> str:
     """One of :data:`STATES` for the job that writes ``directory / done_file``."""
     if (directory / done_file).is_file():
         return "finished"
-    if Job("status", [], str(directory), str(directory / done_file)).running_elsewhere():
+    if lock_held(directory):
         return "running"
     if (directory / "checkpoints" / "checkpoint.pt").is_file():
         return "stopped"
@@ -63,8 +63,6 @@ def sweep_status(root: str | Path) -> list[dict]:
     rows = []
     for seed_dir in sorted(root.glob("*/*/seed_*")) + sorted(root.glob("*/world_models/*/seed_*")):
         parts = seed_dir.relative_to(root).parts
-        if parts[1] == "world_models" and len(parts) == 3:
-            continue  # the world-model group itself, matched by the first pattern
         world_model = parts[1] == "world_models"
         algo = f"world_model/{parts[2]}" if world_model else parts[1]
         done = "world_model.pt" if world_model else "summary.json"

@@ -26,6 +26,7 @@ import contextlib
 import os
 import subprocess
 import sys
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -56,8 +57,7 @@ class Job:
 
     def running_elsewhere(self) -> bool:
         """Whether another process holds this job's lock (it is running now)."""
-        with job_lock(self) as held:
-            return not held
+        return lock_held(self.directory)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -111,10 +111,8 @@ only their order matters: :func:`schedule` starts the costliest jobs first."""
 
 def job_cost(job: Job) -> float:
     """:data:`RELATIVE_COST` of a world-model job (by setting) or a run (by algo); 0 if unknown."""
-    if "world_model" in job.name:
-        key = f"world_model/{job.name.split('/')[2]}"
-    else:
-        key = job.meta.get("algo", "")
+    setting = job.meta.get("setting")
+    key = f"world_model/{setting}" if setting else job.meta.get("algo", "")
     return RELATIVE_COST.get(key, 0)
 
 
@@ -153,7 +151,7 @@ def world_model_jobs(root, tasks, algos, seeds, dataset_dir, recipes, common) ->
                         argv,
                         str(d),
                         str(d / "world_model.pt"),
-                        meta={"task": task, "seed": seed},
+                        meta={"task": task, "seed": seed, "setting": setting},
                     )
                 )
     return jobs
@@ -196,26 +194,60 @@ def run_jobs(root, tasks, algos, seeds, dataset_dir, recipes, common) -> list[Jo
     return jobs
 
 
+LOCK_FILE = ".job.lock"
+
+
+def _try_flock(f, fcntl, attempts: int) -> bool:
+    """``LOCK_EX | LOCK_NB`` on ``f``, up to ``attempts`` tries 0.1 s apart."""
+    for i in range(attempts):
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if i + 1 < attempts:
+                time.sleep(0.1)
+    return False
+
+
 @contextlib.contextmanager
-def job_lock(job: Job):
+def job_lock(job: Job, attempts: int = 20):
     """Hold ``<directory>/.job.lock`` (``fcntl.flock``, released when the process ends, even
-    when it is killed); yields whether it was taken (False: another process holds it)."""
+    when it is killed); yields whether it was taken (False: another process holds it).
+
+    It retries for ``attempts x 0.1 s``: a :func:`lock_held` probe (a status view, another
+    sweep's planning) holds the lock for microseconds, a running job for its whole run.
+    """
     try:
         import fcntl
     except ImportError:  # no POSIX locks (Windows): no protection against a second sweep
         yield True
         return
     os.makedirs(job.directory, exist_ok=True)
-    with open(os.path.join(job.directory, ".job.lock"), "a") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+    with open(os.path.join(job.directory, LOCK_FILE), "a") as f:
+        if not _try_flock(f, fcntl, attempts):
             yield False
             return
         try:
             yield True
         finally:
             fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def lock_held(directory: str | os.PathLike) -> bool:
+    """Whether a process holds ``directory``'s job lock now; creates nothing (no lock file:
+    nobody has run the job with a lock)."""
+    path = os.path.join(directory, LOCK_FILE)
+    if not os.path.isfile(path):
+        return False
+    try:
+        import fcntl
+    except ImportError:
+        return False
+    with open(path, "a") as f:
+        if not _try_flock(f, fcntl, 1):
+            return True
+        fcntl.flock(f, fcntl.LOCK_UN)
+        return False
 
 
 def execute(job: Job) -> dict:
