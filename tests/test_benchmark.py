@@ -38,7 +38,7 @@ def test_every_budget_resolves_for_every_algo(budget):
     with initialize_config_dir(config_dir=CONFIG, version_base=None):
         cfg = compose("benchmark", [f"budget={budget}"])
     b = OmegaConf.to_container(cfg.budget, resolve=True)
-    for algo in ("maple", "mopo", "mopo_loose", "iql", "cql", "td3bc", "bc"):
+    for algo in ("maple", "maple200", "mopo", "mopo_loose", "iql", "cql", "td3bc", "bc"):
         r = resolve_budget(b, algo)
         assert r["updates"] >= 1 and r["eval_every"] >= 1 and r["name"] == budget
         if algo.startswith(("maple", "mopo")):
@@ -183,6 +183,31 @@ def test_schedule_runs_model_free_jobs_beside_the_world_models_costliest_first(t
         "bc/seed_0",
     ]
     assert [j.name for j in second] == ["hopper-medium/maple/seed_0", "hopper-medium/mopo/seed_0"]
+
+
+def test_maple200_trains_its_own_200_member_world_model(tmp_path):
+    """MAPLE-200 (paper Sec. 6.3.2) reads a ``maple200`` ensemble, never MAPLE-20's, and the
+    cpu budget gives that ensemble its own, longer, training time."""
+    from torchrl_maple.baselines.sweep import run_jobs, schedule, world_model_jobs
+
+    args = (tmp_path, ["walker2d-medium"], ["maple200", "maple"], [1], tmp_path)
+    wms = world_model_jobs(*args, "recipes", lambda _: [])
+    assert sorted(j.name for j in wms) == [
+        "walker2d-medium/world_model/maple/seed_1",
+        "walker2d-medium/world_model/maple200/seed_1",
+    ]
+    assert "world_model=maple200" in next(j for j in wms if "maple200" in j.name).argv
+    runs = {j.meta["algo"]: j for j in run_jobs(*args, "recipes", lambda _: [])}
+    wm_arg = next(a for a in runs["maple200"].argv if a.startswith("world_model.path="))
+    assert wm_arg.endswith("walker2d-medium/world_models/maple200/seed_1/world_model.pt")
+    first, second = schedule(wms, list(runs.values())).values()
+    assert first[0].name.endswith("world_model/maple200/seed_1")
+    assert [j.meta["algo"] for j in second] == ["maple200", "maple"]
+    with initialize_config_dir(config_dir=CONFIG, version_base=None):
+        cfg = compose("benchmark", ["budget=cpu"])
+    b = OmegaConf.to_container(cfg.budget, resolve=True)
+    assert resolve_budget(b, "maple200")["world_model"]["max_seconds"] == 7200
+    assert resolve_budget(b, "maple")["world_model"]["max_seconds"] == 1800
 
 
 @contextlib.contextmanager

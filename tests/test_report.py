@@ -112,6 +112,18 @@ def test_markdown_table_and_paper_cells(results, tmp_path):
         assert (tmp_path / "out" / name).stat().st_size > 1000
 
 
+def test_maple200_sits_beside_maple_with_the_papers_table4_cell(results, tmp_path):
+    d = results / "hopper-medium" / "maple200" / "seed_0"
+    d.mkdir(parents=True)
+    summary = dict(task="hopper-medium", algo="maple200", seed=0, budget="cpu")
+    summary.update(last_normalized_score=12.5, best_normalized_score=30.0, curve=[], updates=20)
+    (d / "summary.json").write_text(json.dumps(summary))
+    main([str(results), "--out", str(tmp_path / "out"), "--reps", "100"])
+    header, _, hopper = (tmp_path / "out" / "results.md").read_text().splitlines()[:3]
+    assert header.startswith("| task | maple200 | maple200 (paper, D4RL) | iql |")
+    assert hopper.startswith("| hopper-medium | 12.5 +- 0.0 | 44.1 +- 2.6 | 6.0 +- 1.0 |")
+
+
 def test_no_results_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="no summary.json"):
         write_report(tmp_path, tmp_path / "out")

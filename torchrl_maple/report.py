@@ -7,8 +7,8 @@ reads every ``summary.json`` under ``DIR`` that names its ``task`` and ``algo`` 
 * ``results.csv``: ``task,algo,n_seeds,last_mean,last_std,best_mean,best_std,budget`` over the
   seeds (D4RL normalized scores; std with numpy's default ``ddof=0``);
 * ``results.md``: the same as a table (task rows, algorithm columns, ``mean +- std``), with the
-  MAPLE paper's Table 1 cells (MAPLE, MOPO, MOPO-loose, BC, CQL) beside ours, labelled as the
-  paper's numbers on D4RL data;
+  MAPLE paper's Table 1 cells (MAPLE, MOPO, MOPO-loose, BC, CQL; MAPLE-200 from its Table 4)
+  beside ours, labelled as the paper's numbers on D4RL data;
 * ``aggregate.csv``: ``algo,iqm,iqm_low,iqm_high,mean,mean_low,mean_high`` of the last
   normalized score over all (task, seed) runs, 95% stratified-bootstrap intervals (rliable,
   Agarwal et al. 2021);
@@ -30,12 +30,14 @@ import numpy as np
 
 COLUMNS = ("task", "algo", "n_seeds", "last_mean", "last_std", "best_mean", "best_std", "budget")
 AGG_COLUMNS = ("algo", "iqm", "iqm_low", "iqm_high", "mean", "mean_low", "mean_high")
-ALGO_ORDER = ("maple", "mopo", "mopo_loose", "iql", "cql", "td3bc", "bc")
+ALGO_ORDER = ("maple", "maple200", "mopo", "mopo_loose", "iql", "cql", "td3bc", "bc")
 
-# MAPLE paper (Chen et al. 2021), Table 1: D4RL normalized scores at the last iteration
-# (the paper ran D4RL's MuJoCo datasets; "mixed" is medium-replay). (mean, std or None).
+# MAPLE paper (Chen et al. 2021), Table 1 (MAPLE-200: Table 4): D4RL normalized scores at the
+# last iteration (the paper ran D4RL's MuJoCo datasets; "mixed" is medium-replay).
+# (mean, std or None).
 PAPER_TABLE1 = {
     "walker2d-random": {
+        "maple200": (22.1, 0.1),
         "maple": (21.7, 0.3),
         "mopo": (13.6, 2.6),
         "mopo_loose": (8.0, 5.4),
@@ -43,6 +45,7 @@ PAPER_TABLE1 = {
         "cql": (7.0, None),
     },
     "walker2d-medium": {
+        "maple200": (81.3, 0.1),
         "maple": (56.3, 10.6),
         "mopo": (11.8, 19.3),
         "mopo_loose": (32.6, 18.0),
@@ -50,6 +53,7 @@ PAPER_TABLE1 = {
         "cql": (79.2, None),
     },
     "walker2d-medium-replay": {
+        "maple200": (75.4, 0.9),
         "maple": (76.7, 3.8),
         "mopo": (39.0, 9.6),
         "mopo_loose": (35.7, 2.2),
@@ -57,6 +61,7 @@ PAPER_TABLE1 = {
         "cql": (26.7, None),
     },
     "walker2d-medium-expert": {
+        "maple200": (107.0, 0.8),
         "maple": (73.8, 8.0),
         "mopo": (44.6, 12.9),
         "mopo_loose": (66.7, 14.8),
@@ -64,6 +69,7 @@ PAPER_TABLE1 = {
         "cql": (111.0, None),
     },
     "halfcheetah-random": {
+        "maple200": (41.5, 3.6),
         "maple": (38.4, 1.3),
         "mopo": (35.4, 1.5),
         "mopo_loose": (35.4, 2.1),
@@ -71,6 +77,7 @@ PAPER_TABLE1 = {
         "cql": (35.4, None),
     },
     "halfcheetah-medium": {
+        "maple200": (48.5, 1.4),
         "maple": (50.4, 1.9),
         "mopo": (42.3, 1.6),
         "mopo_loose": (44.0, 1.6),
@@ -78,6 +85,7 @@ PAPER_TABLE1 = {
         "cql": (44.4, None),
     },
     "halfcheetah-medium-replay": {
+        "maple200": (69.5, 0.2),
         "maple": (59.0, 0.6),
         "mopo": (53.1, 2.0),
         "mopo_loose": (36.9, 15.0),
@@ -85,6 +93,7 @@ PAPER_TABLE1 = {
         "cql": (46.2, None),
     },
     "halfcheetah-medium-expert": {
+        "maple200": (55.4, 3.2),
         "maple": (63.5, 6.5),
         "mopo": (63.3, 38.0),
         "mopo_loose": (15.0, 6.0),
@@ -92,6 +101,7 @@ PAPER_TABLE1 = {
         "cql": (62.4, None),
     },
     "hopper-random": {
+        "maple200": (10.7, 0.2),
         "maple": (10.6, 0.1),
         "mopo": (11.7, 0.4),
         "mopo_loose": (10.6, 0.6),
@@ -99,6 +109,7 @@ PAPER_TABLE1 = {
         "cql": (10.8, None),
     },
     "hopper-medium": {
+        "maple200": (44.1, 2.6),
         "maple": (21.1, 1.2),
         "mopo": (28.0, 12.4),
         "mopo_loose": (16.9, 2.4),
@@ -106,6 +117,7 @@ PAPER_TABLE1 = {
         "cql": (58.0, None),
     },
     "hopper-medium-replay": {
+        "maple200": (85.0, 1.0),
         "maple": (87.5, 10.8),
         "mopo": (67.5, 24.7),
         "mopo_loose": (83.1, 6.5),
@@ -113,6 +125,7 @@ PAPER_TABLE1 = {
         "cql": (48.6, None),
     },
     "hopper-medium-expert": {
+        "maple200": (95.3, 7.3),
         "maple": (42.5, 4.1),
         "mopo": (23.7, 6.0),
         "mopo_loose": (25.1, 1.8),
@@ -184,7 +197,7 @@ def _fmt(mean: float | None, std: float | None) -> str:
 
 def results_markdown(rows: list[dict]) -> str:
     """Task rows, one column per algorithm (``mean +- std`` of the last normalized score over
-    seeds) and, beside each algorithm the MAPLE paper reports, its Table 1 cell."""
+    seeds) and, beside each algorithm the MAPLE paper reports, its Table 1 (or 4) cell."""
     tasks = sorted({r["task"] for r in rows})
     algos = _ordered(r["algo"] for r in rows)
     cell = {(r["task"], r["algo"]): r for r in rows}
@@ -210,6 +223,7 @@ def results_markdown(rows: list[dict]) -> str:
         f"Ours: D4RL normalized score at the last evaluation, mean +- std (ddof=0) over "
         f"{'/'.join(map(str, seeds))} seeds, budget {', '.join(budgets)}, on this project's "
         "v5 datasets. Columns marked '(paper, D4RL)' are the MAPLE paper's Table 1 numbers "
+        "(MAPLE-200: its Table 4) "
         "(last iteration; the paper ran D4RL's MuJoCo datasets, which it calls v0, at its own "
         "budget), not results on these files.",
     ]

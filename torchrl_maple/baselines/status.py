@@ -95,7 +95,7 @@ def _num(x, fmt: str, width: int = 6) -> str:
 
 def format_status(rows: list[dict]) -> str:
     """A plain-text table of :func:`sweep_status` and a count per state."""
-    head = f"{'task':<22} {'algo':<18} {'seed':>4}  {'state':<9} {'last':>6} {'best':>6}  detail"
+    head = f"{'task':<22} {'algo':<21} {'seed':>4}  {'state':<9} {'last':>6} {'best':>6}  detail"
     lines = [head, "-" * len(head)]
     for r in rows:
         if r["state"] == "finished" and "updates" in r:
@@ -106,7 +106,7 @@ def format_status(rows: list[dict]) -> str:
         else:
             detail = ""
         lines.append(
-            f"{r['task']:<22} {r['algo']:<18} {r['seed']:>4}  {r['state']:<9} "
+            f"{r['task']:<22} {r['algo']:<21} {r['seed']:>4}  {r['state']:<9} "
             f"{_num(r.get('last'), '.1f')} {_num(r.get('best'), '.1f')}  {detail}"
         )
     counts = {s: sum(r["state"] == s for r in rows) for s in STATES}

@@ -6,7 +6,8 @@ two through a hydra launcher (one job per command line, one torch thread each):
 1. datasets: ``<dataset_dir>/<family>-<quality>-v5.hdf5`` collected from the shipped behaviour
    snapshots when missing (``recipes/collect.py``'s machinery);
 2. world models: one per (task, seed, ensemble setting) -- MAPLE and MOPO-loose share the
-   ``maple`` ensemble (m = 20), MOPO has its own (m = 7) -- in
+   ``maple`` ensemble (m = 20), MAPLE-200 trains ``maple200`` (m = 200, paper Sec. 6.3.2),
+   MOPO has its own (m = 7) -- in
    ``<root>/<task>/world_models/<setting>/seed_<S>/world_model.pt``;
 3. runs: ``<root>/<task>/<algo>/seed_<S>/summary.json``.
 
@@ -34,7 +35,7 @@ from torchrl_maple.baselines.losses import BASELINES
 from torchrl_maple.data import resolve_gym_id
 from torchrl_maple.errors import UnknownNameError
 
-MODEL_BASED = {"maple": "maple", "mopo_loose": "maple", "mopo": "mopo"}
+MODEL_BASED = {"maple": "maple", "mopo_loose": "maple", "maple200": "maple200", "mopo": "mopo"}
 """Model-based algo -> its ensemble setting (the ``world_model`` config it trains)."""
 ALGOS = (*MODEL_BASED, *BASELINES)
 FAMILIES = ("halfcheetah", "hopper", "walker2d")
@@ -95,8 +96,10 @@ def dataset_path(dataset_dir: str | os.PathLike, task: str) -> Path:
 
 
 RELATIVE_COST = {
+    "world_model/maple200": 120,
     "world_model/maple": 30,
     "world_model/mopo": 15,
+    "maple200": 400,
     "maple": 100,
     "mopo_loose": 60,
     "cql": 75,

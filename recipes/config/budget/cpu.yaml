@@ -3,7 +3,9 @@
 # 20,000 updates at which both stand still on HalfCheetah-medium), evaluated every 5 epochs;
 # the model-free baselines 50,000 updates, evaluated every 5,000 (CORL's cadence), except CQL,
 # ten times costlier per update (10 sampled actions x 3 through two 3 x 256 critics): 20,000,
-# evaluated every 2,500; 10 episodes.
+# evaluated every 2,500; 10 episodes. MAPLE-200 (m = 200, H = 20) runs MAPLE's schedule; its
+# 200-member ensemble costs ~10x a 20-member one per epoch (~320 s here), so it gets 2 h (~22
+# epochs, against the ~48 epochs of m = 20 in its 30 min).
 name: cpu
 updates: null           # N: every algorithm runs N gradient steps (MAPLE/MOPO: epochs x steps)
 eval_episodes: null     # K: every algorithm's episodes per evaluation
@@ -17,6 +19,12 @@ algos:
     eval_every: 5000
     eval_episodes: 10
     world_model: {max_seconds: 1800}   # m = 20 does not reach early stopping in 40 min here
+  maple200:
+    updates: 40000
+    steps_per_epoch: 1000
+    eval_every: 5000
+    eval_episodes: 10
+    world_model: {max_seconds: 7200}
   mopo:
     updates: 40000
     steps_per_epoch: 1000
