@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
+from torch import nn
 
 from torchrl_maple.baselines import (
     BASELINES,
@@ -79,6 +80,24 @@ def test_each_group_loss_falls_on_a_fixed_batch(name):
         assert after < before, f"{name}/{group}: {before:.4f} -> {after:.4f}"
 
 
+@pytest.mark.parametrize("name", BASELINES)
+def test_every_network_is_a_relu_mlp_as_in_corl(name):
+    """CORL's actors and critics are ReLU MLPs; TorchRL's ``MLP`` defaults to Tanh."""
+    b = make_baseline(name, 4, 1, action_bounds=(-3.0, 3.0))
+    nets = [b.loss.actor_network]
+    for attr in ("qvalue_network", "value_network"):
+        if hasattr(b.loss, attr):
+            nets.append(getattr(b.loss, attr))
+    for net in nets:
+        kinds = {type(m) for m in net.modules()}
+        assert nn.ReLU in kinds and nn.Tanh not in kinds, (
+            f"{name}: {sorted(k.__name__ for k in kinds)}"
+        )
+        relus = sum(isinstance(m, nn.ReLU) for m in net.modules())
+        hidden = DEFAULTS[name].get("actor_hidden" if net is nets[0] else "hidden")
+        assert relus == len(hidden or DEFAULTS[name]["hidden"]), (name, relus)
+
+
 def test_config_files_state_the_library_defaults():
     from omegaconf import OmegaConf
 
@@ -138,7 +157,7 @@ def test_bc_reaches_80_percent_of_the_behaviour_return(pendulum_medium):
     assert summary["last_return"] >= 0.8 * behaviour
 
 
-@pytest.mark.parametrize(("name", "updates"), [("iql", 500), ("td3bc", 500), ("cql", 300)])
+@pytest.mark.parametrize(("name", "updates"), [("iql", 1000), ("td3bc", 500), ("cql", 300)])
 def test_offline_rl_beats_the_random_policy(pendulum_medium, name, updates):
     random_return = _random_return()
     summary = _train(name, pendulum_medium, updates)

@@ -59,6 +59,17 @@ def action_spec(action_dim: int, low: float, high: float) -> Bounded:
     return Bounded(low, high, shape=(action_dim,))
 
 
+def _relu_mlp(in_features: int, out_features: int, hidden: Sequence[int]) -> MLP:
+    """TorchRL's ``MLP`` with ReLU between the layers, as CORL's networks have (``MLP``'s own
+    default activation is ``nn.Tanh``)."""
+    return MLP(
+        in_features=in_features,
+        out_features=out_features,
+        num_cells=list(hidden),
+        activation_class=nn.ReLU,
+    )
+
+
 def make_stochastic_actor(
     obs_dim: int,
     action_dim: int,
@@ -70,7 +81,7 @@ def make_stochastic_actor(
     obs_std: torch.Tensor | None = None,
 ) -> ProbabilisticActor:
     """A tanh-Gaussian policy ``pi(a | s)`` (IQL, CQL); deterministic mode is ``tanh(mean)``."""
-    mlp = MLP(in_features=obs_dim, out_features=2 * action_dim, num_cells=list(hidden))
+    mlp = _relu_mlp(obs_dim, 2 * action_dim, hidden)
     net = nn.Sequential(
         _StateNet(_normalizer(obs_dim, obs_mean, obs_std), mlp), NormalParamExtractor()
     )
@@ -96,7 +107,7 @@ def make_deterministic_actor(
     obs_std: torch.Tensor | None = None,
 ) -> TensorDictSequential:
     """``a = max_action * tanh(MLP(s))`` (TD3+BC, BC): TorchRL's ``TanhModule`` over an MLP."""
-    mlp = MLP(in_features=obs_dim, out_features=action_dim, num_cells=list(hidden))
+    mlp = _relu_mlp(obs_dim, action_dim, hidden)
     net = TensorDictModule(
         _StateNet(_normalizer(obs_dim, obs_mean, obs_std), mlp),
         in_keys=[K.OBSERVATION],
@@ -119,7 +130,7 @@ def make_qvalue(
     obs_std: torch.Tensor | None = None,
 ) -> ValueOperator:
     """``Q(s, a)`` writing ``state_action_value`` (the losses make their own copies of it)."""
-    mlp = MLP(in_features=obs_dim + action_dim, out_features=1, num_cells=list(hidden))
+    mlp = _relu_mlp(obs_dim + action_dim, 1, hidden)
     net = _StateActionNet(_normalizer(obs_dim, obs_mean, obs_std), mlp)
     return ValueOperator(net, in_keys=[K.OBSERVATION, K.ACTION])
 
@@ -132,6 +143,6 @@ def make_value(
     obs_std: torch.Tensor | None = None,
 ) -> ValueOperator:
     """``V(s)`` writing ``state_value`` (IQL's expectile value)."""
-    mlp = MLP(in_features=obs_dim, out_features=1, num_cells=list(hidden))
+    mlp = _relu_mlp(obs_dim, 1, hidden)
     net = _StateNet(_normalizer(obs_dim, obs_mean, obs_std), mlp)
     return ValueOperator(net, in_keys=[K.OBSERVATION], out_keys=["state_value"])
