@@ -292,6 +292,47 @@ def test_status_names_each_jobs_state_and_last_score(tmp_path, capsys):
     assert (busy / ".job.lock").exists()  # the status view wrote no lock file of its own
 
 
+def test_status_keeps_finished_summaries_in_a_ledger_the_report_reads(tmp_path, capsys):
+    """``--keep OUT`` copies finished runs' summaries (not world models, not unfinished runs),
+    rewrites only what changed, and the report reads the ledger as it reads the root."""
+    from torchrl_maple import report
+    from torchrl_maple.baselines import status
+
+    root, ledger = tmp_path / "root", tmp_path / "ledger"
+    for algo, seed, last in (("bc", 0, 40.0), ("bc", 1, 44.0), ("iql", 0, 30.0)):
+        d = root / "hopper-medium" / algo / f"seed_{seed}"
+        d.mkdir(parents=True)
+        s = {
+            "task": "hopper-medium",
+            "algo": algo,
+            "seed": seed,
+            "budget": "cpu",
+            "last_normalized_score": last,
+            "best_normalized_score": last + 1.0,
+        }
+        (d / "summary.json").write_text(json.dumps(s))
+    (root / "hopper-medium" / "cql" / "seed_0").mkdir(parents=True)  # started only
+    wm = root / "hopper-medium" / "world_models" / "maple" / "seed_0"
+    wm.mkdir(parents=True)
+    (wm / "world_model.pt").write_bytes(b"x")
+    (wm / "summary.json").write_text("{}")
+
+    status.main([str(root), "--keep", str(ledger)])
+    kept = sorted(str(p.relative_to(ledger)) for p in ledger.rglob("summary.json"))
+    assert kept == [
+        "hopper-medium/bc/seed_0/summary.json",
+        "hopper-medium/bc/seed_1/summary.json",
+        "hopper-medium/iql/seed_0/summary.json",
+    ]
+    assert "kept 3 new or changed" in capsys.readouterr().out
+    status.main([str(root), "--keep", str(ledger)])
+    assert "kept 0 new or changed" in capsys.readouterr().out
+    rows = {r["algo"]: r for r in report.results_rows(report.load_summaries(ledger))}
+    assert rows["bc"]["n_seeds"] == 2 and rows["bc"]["last_mean"] == pytest.approx(42.0)
+    with pytest.raises(SystemExit):  # the ledger may not be the root itself
+        status.main([str(root), "--keep", str(root)])
+
+
 def test_a_lock_held_for_a_moment_does_not_skip_the_job(tmp_path):
     """A probe (a status view, another sweep planning) holds the lock briefly: ``execute``
     waits it out and runs the job instead of reporting it busy."""

@@ -12,6 +12,12 @@ touching them, and prints for every ``DIR/<task>/<algo>/seed_<S>`` (and every wo
   traceback);
 * the last evaluation logged by the CSV logger (its epoch and normalized score) or, once
   finished, the summary's last and best normalized score, updates and seconds.
+
+A sweep's root lives outside the repository and can be lost with its machine;
+``--keep OUT`` copies every finished run's ``summary.json`` to
+``OUT/<task>/<algo>/seed_<S>/summary.json`` (atomically, only where it is new or changed), so
+the results ledger can be committed and the report rebuilt from it
+(``python -m torchrl_maple.report OUT``).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import json
 from pathlib import Path
 
 from torchrl_maple.baselines.sweep import lock_held
+from torchrl_maple.io import atomic_write_json
 
 STATES = ("finished", "running", "stopped", "started", "failed")
 
@@ -114,15 +121,50 @@ def format_status(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def keep_summaries(rows: list[dict], root: str | Path, out: str | Path) -> list[Path]:
+    """Copy each finished run's ``summary.json`` to the same place under ``out``.
+
+    Only runs (never world models), only files that are new or differ; returns the written
+    paths. A summary that is not strict JSON is refused by name, so the ledger stays readable
+    by the report.
+    """
+    root, out = Path(root), Path(out)
+    written = []
+    for r in rows:
+        if r["state"] != "finished" or r["algo"].startswith("world_model/"):
+            continue
+        source = Path(r["path"]) / "summary.json"
+        target = out / Path(r["path"]).relative_to(root) / "summary.json"
+        try:
+            data = json.loads(source.read_text())
+        except ValueError as e:
+            raise ValueError(f"{source}: not JSON ({e}). Fix: rerun the job to rewrite it") from e
+        if target.is_file() and json.loads(target.read_text()) == data:
+            continue
+        atomic_write_json(data, target)
+        written.append(target)
+    return written
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("root", help="the sweep's root= directory")
+    parser.add_argument(
+        "--keep",
+        metavar="OUT",
+        help="copy every finished run's summary.json to OUT/<task>/<algo>/seed_<S>/",
+    )
     args = parser.parse_args(argv)
     root = Path(args.root)
     if not root.is_dir():
         parser.error(f"root={root}: no such directory. Fix: pass the root= of a sweep")
+    if args.keep and Path(args.keep).resolve() == root.resolve():
+        parser.error(f"--keep {args.keep}: is the root itself. Fix: name another directory")
     rows = sweep_status(root)
     print(format_status(rows))
+    if args.keep:
+        written = keep_summaries(rows, root, args.keep)
+        print(f"kept {len(written)} new or changed summaries in {args.keep}")
     return rows
 
 
