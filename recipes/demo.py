@@ -53,7 +53,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="outputs/demo")
     p.add_argument("--env", default=ENV_ID, help="gymnasium id with a shipped medium snapshot")
-    p.add_argument("--precision", default=DEFAULT_PRECISION, choices=["bf16", "fp32"])
+    p.add_argument("--precision", default=DEFAULT_PRECISION, choices=["auto", "bf16", "fp32"])
     p.add_argument("--batch-size", type=int, default=32, help="MAPLE segments per update")
     p.add_argument("--algos", nargs="+", default=["maple", "mopo"], choices=["maple", "mopo"])
     p.add_argument("--size", type=int, default=20_000, help="transitions in the dataset")

@@ -18,12 +18,52 @@ from torchrl_maple.precision import autocast, check_precision, compute_dtype
 def test_check_precision_names_the_choices():
     assert check_precision("bf16") == "bf16"
     assert compute_dtype("fp32") is torch.float32
-    with pytest.raises(ValueError, match="'bf16' \\(fast\\) or 'fp32'"):
+    with pytest.raises(ValueError, match="use 'auto' .*'bf16' or 'fp32'"):
         check_precision("float16")
     with pytest.raises(ValueError, match="precision"):
         GaussianEnsemble(3, 1, num_members=2, hidden=8, layers=1).sample_step(
             torch.zeros(2, 3), torch.zeros(2, 1), torch.zeros(2, dtype=torch.long), precision="x"
         )
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_auto_is_bf16_only_where_the_hardware_multiplies_bf16(monkeypatch, native):
+    """``auto`` (the default) follows the hardware: bf16 with AMX-BF16/AVX512-BF16, else fp32,
+    since emulated bf16 products are many times slower than float32; an explicit ``bf16`` on
+    such hardware is kept, with one warning."""
+    import warnings
+
+    from torchrl_maple import precision as P
+
+    monkeypatch.setattr(P, "fast_bf16", lambda kind="cpu": native)
+    P._warn_emulated.cache_clear()
+    assert P.DEFAULT_PRECISION == "auto"
+    assert P.resolve_precision("auto") == ("bf16" if native else "fp32")
+    assert P.compute_dtype("auto") is (torch.bfloat16 if native else torch.float32)
+    with P.autocast("auto"):
+        assert (torch.ones(2, 2) @ torch.ones(2, 2)).dtype == (
+            torch.bfloat16 if native else torch.float32
+        )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert P.resolve_precision("bf16") == "bf16" and P.resolve_precision("fp32") == "fp32"
+        P.resolve_precision("bf16")
+    emulated = [w for w in caught if "emulates" in str(w.message)]
+    assert len(emulated) == (0 if native else 1)
+    P._warn_emulated.cache_clear()
+
+
+def test_fast_bf16_reads_the_cpus_feature_flags(monkeypatch):
+    from torchrl_maple import precision as P
+
+    P.fast_bf16.cache_clear()
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: True)
+    assert P.fast_bf16("cpu") is True
+    P.fast_bf16.cache_clear()
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False)
+    assert P.fast_bf16("cpu") is False and P.fast_bf16("mps") is False
+    P.fast_bf16.cache_clear()
 
 
 def test_float32_linear_is_float32_under_autocast():

@@ -16,7 +16,7 @@ env_id: null            # null: the dataset's metadata (env_id), else dataset.en
 allow_env_mismatch: false  # true: use env_id even when the dataset's metadata names another env
 seed: 0
 device: cpu
-precision: bf16         # bf16 | fp32: mixed precision of ensemble training, rollouts, SAC updates
+precision: auto         # auto (bf16 where the CPU/GPU has it, else fp32) | bf16 | fp32: mixed precision of ensemble training, rollouts, SAC updates
 threads: 1              # torch.set_num_threads (1 is fastest on a shared 2-core machine)
 progress: true
 resume: false           # true: continue from <checkpoint_dir>/checkpoint.pt (reuse hydra.run.dir)

@@ -10,6 +10,6 @@ defaults:
   - _self_
 seed: 0
 device: cpu
-precision: bf16         # bf16 | fp32: the ensemble's products in bfloat16 (weights, Adam fp32)
+precision: auto         # auto (bf16 where the hardware has it) | bf16 | fp32: the ensemble's products in bfloat16 (weights, Adam fp32)
 threads: 1              # torch.set_num_threads (1 is fastest on a shared 2-core machine)
 progress: true

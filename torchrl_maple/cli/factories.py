@@ -19,7 +19,7 @@ from torchrl_maple.envs import env_action_bounds, make_model_env
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.evaluation import gym_env_factory
 from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss
-from torchrl_maple.precision import DEFAULT_PRECISION
+from torchrl_maple.precision import DEFAULT_PRECISION, resolve_precision
 from torchrl_maple.trainers import (
     Checkpointing,
     Evaluation,
@@ -81,6 +81,7 @@ def make_world_model(
     kwargs = OmegaConf.to_container(cfg, resolve=True)
     kwargs.pop("path", None)
     max_seconds = kwargs.pop("max_seconds", None)
+    log_precision(kwargs.get("precision", DEFAULT_PRECISION), device, "world model")
     model, report = train_world_model(
         dataset,
         **kwargs,
@@ -94,6 +95,19 @@ def make_world_model(
         Path(out_dir) / "world_model.pt", model, dataset, config=kwargs, report=report
     )
     return model, report
+
+
+def log_precision(precision: str, device, what: str) -> str:
+    """Log the precision ``precision`` resolves to on ``device`` (``auto``: bf16 only where the
+    hardware multiplies bfloat16 natively); returns it."""
+    resolved = resolve_precision(precision, device)
+    why = (
+        " (auto: no native bf16 products here)"
+        if precision == "auto" and resolved == "fp32"
+        else ""
+    )
+    log.info("%s: precision %s -> %s on %s%s", what, precision, resolved, device, why)
+    return resolved
 
 
 def resolve_env_id(cfg: DictConfig, dataset: OfflineDataset) -> str:
@@ -193,6 +207,7 @@ def make_trainer(
     bounds = env_action_bounds(env_id)
     torch.manual_seed(int(cfg.seed))
     precision = cfg.get("precision", DEFAULT_PRECISION)
+    log_precision(precision, cfg.get("device", "cpu"), algo.name)
     loss = make_loss(algo, tcfg, dataset.observation_dim, dataset.action_dim, bounds, precision)
     config = MapleConfig(
         horizon=int(algo.horizon),

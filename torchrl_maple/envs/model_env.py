@@ -377,7 +377,7 @@ def imagine(
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon}")
     if policy is not None:
-        policy = mixed_precision_policy(policy, getattr(env, "precision", "fp32"))
+        policy = mixed_precision_policy(policy, getattr(env, "precision", "fp32"), env.device)
     with torch.no_grad():
         td = env.reset() if start_td is None else env.reset(start_td.clone(False))
         traj = env.rollout(

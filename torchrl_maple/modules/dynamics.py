@@ -23,7 +23,7 @@ from torch.nn import functional as F
 
 from torchrl_maple import keys as K
 from torchrl_maple.modules.ensemble import EnsembleLinear, EnsembleMLP
-from torchrl_maple.precision import check_precision, compute_dtype
+from torchrl_maple.precision import compute_dtype
 
 PRED_MEAN = "pred_mean"
 """Key of the ensemble's predicted mean ``[B, E, 1 + obs_dim]`` (TensorDict face)."""
@@ -203,15 +203,17 @@ class GaussianEnsemble(nn.Module):
             chunk_size: rows per chunk; default :func:`auto_chunk_size` of the block size.
             member_block: members per block (20).
             generator: optional RNG for the Gaussian noise.
-            precision: ``"fp32"`` or ``"bf16"``: the hidden layers and the output layer's
-                product in bfloat16 (weights cast once per call); the log-variance bounds, the
-                std, the penalty's running max, the sample and the noise stay float32.
+            precision: ``"fp32"``, ``"bf16"`` or ``"auto"`` (bf16 where the hardware has it:
+                :func:`~torchrl_maple.precision.resolve_precision`); bf16: the hidden layers
+                and the output layer's product in bfloat16 (weights cast once per call); the
+                log-variance bounds, the std, the penalty's running max, the sample and the
+                noise stay float32.
 
         Returns:
             ``reward [N, 1]``, ``delta [N, do]`` sampled from the chosen member's Gaussian, and
             ``std_norm [N, 1] = max_i ||exp(lv_i / 2)||_2`` over ``penalty_members`` (unclipped).
         """
-        dtype = compute_dtype(check_precision(precision))
+        dtype = compute_dtype(precision, obs.device)
         device = obs.device
         members = torch.arange(self.num_members, device=device)
         if penalty_members is not None:

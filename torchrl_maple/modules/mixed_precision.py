@@ -13,7 +13,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
-from torchrl_maple.precision import autocast, check_precision
+from torchrl_maple.precision import autocast, check_precision, resolve_precision
 
 
 class Float32Linear(nn.Linear):
@@ -73,8 +73,11 @@ class MixedPrecisionPolicy(TensorDictModuleBase):
         return out
 
 
-def mixed_precision_policy(policy, precision: str):
-    """``policy`` wrapped in :class:`MixedPrecisionPolicy` for ``"bf16"``; as is for ``"fp32"``."""
-    if check_precision(precision) == "fp32" or isinstance(policy, MixedPrecisionPolicy):
+def mixed_precision_policy(policy, precision: str, device=None):
+    """``policy`` wrapped in :class:`MixedPrecisionPolicy` for ``"bf16"`` (and for ``"auto"``
+    unless it resolves to fp32 on ``device``); as is for ``"fp32"``."""
+    if isinstance(policy, MixedPrecisionPolicy) or check_precision(precision) == "fp32":
+        return policy
+    if device is not None and resolve_precision(precision, device) == "fp32":
         return policy
     return MixedPrecisionPolicy(policy, precision)

@@ -44,7 +44,12 @@ from torchrl_maple import keys as K
 from torchrl_maple.modules.actor_critic import VALUE_CONTEXT
 from torchrl_maple.modules.context import ContextExtractor
 from torchrl_maple.modules.twin_critic import install_batched_critics
-from torchrl_maple.precision import DEFAULT_PRECISION, autocast, check_precision
+from torchrl_maple.precision import (
+    DEFAULT_PRECISION,
+    autocast,
+    check_precision,
+    resolve_precision,
+)
 
 
 def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase, keys=None) -> tuple:
@@ -301,7 +306,7 @@ class SequenceSACLoss(LossModule):
         missing = [k for k in self.in_keys if k not in steps.keys(True)]
         if missing:
             raise KeyError(f"segments lack {missing}; build them with make_segments or the trainer")
-        if self.precision != "fp32":
+        if resolve_precision(self.precision, steps.device) != "fp32":
             steps = zero_padding(steps, self.tensor_keys)
         with autocast(self.precision, steps.device):
             actor_td, critic_td = self.sac_inputs(steps)

@@ -199,7 +199,7 @@ class MapleTrainer(OfflineTrainer):
         precision = getattr(self.model_env, "precision", "fp32")
         return Collector(
             self.model_env,
-            mixed_precision_policy(loss.policy, precision),  # bf16 products, fp32 outputs
+            mixed_precision_policy(loss.policy, precision, self.model_env.device),  # bf16 products
             frames_per_batch=frames,
             total_frames=-1,
             reset_at_each_iter=True,

@@ -9,5 +9,5 @@ max_epochs: null        # null: until early stopping
 max_seconds: null       # wall-clock cap of training (null: none)
 batch_size: 256         # transitions per member per step
 lr: 1.0e-3
-precision: ${oc.select:precision,bf16}   # the run's precision (bf16 | fp32)
+precision: ${oc.select:precision,auto}   # the run's precision (auto | bf16 | fp32)
 path: null              # a saved world model to load instead of training (null: train)
