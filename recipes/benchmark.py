@@ -6,12 +6,12 @@
 
 Collects the missing datasets (``recipes/collect.py``'s machinery, 200,000 transitions at
 budget=cpu), trains one world model per (task, seed, ensemble setting), runs every algorithm
-(``recipes/maple.py`` / ``recipes/offline.py``) as launcher jobs with one torch thread each,
-and writes ``DIR/<task>/<algo>/seed_<S>/summary.json`` and the report ``DIR/report``. Two
-launches (``sweep.schedule``): the world models with the model-free runs, then the model-based
-runs, costliest first in each. A rerun skips finished runs and resumes killed ones from their
-checkpoints. ``python -m torchrl_maple.baselines.status DIR`` shows where a sweep stands (the
-driver prints it at its end too).
+(``recipes/maple.py`` / ``recipes/offline.py``) as launcher jobs with ``threads`` torch threads
+each (default 1), and writes ``DIR/<task>/<algo>/seed_<S>/summary.json`` and the report
+``DIR/report``. Two launches (``sweep.schedule``): the world models with the model-free runs,
+then the model-based runs, costliest first in each. A rerun skips finished runs and resumes
+killed ones from their checkpoints. ``python -m torchrl_maple.baselines.status DIR`` shows where
+a sweep stands (the driver prints it at its end too).
 """
 
 from __future__ import annotations
@@ -119,10 +119,12 @@ def plan_and_run(cfg: DictConfig) -> dict:
 
     def wm_args(setting: str) -> list[str]:
         wm = resolve_budget(budget, setting)["world_model"]
-        return [f"world_model.{k}={v}" for k, v in wm.items()] + ["progress=false", "threads=1"]
+        return [f"world_model.{k}={v}" for k, v in wm.items()] + ["progress=false", threads]
 
     def run_args(algo: str) -> list[str]:
-        return [*budget_args, "progress=false", "threads=1"]
+        return [*budget_args, "progress=false", threads]
+
+    threads = f"threads={int(cfg.threads)}"
 
     common = (
         root,
@@ -134,6 +136,8 @@ def plan_and_run(cfg: DictConfig) -> dict:
     )
     runs = run_jobs(*common, run_args)
     stages = schedule(world_model_jobs(*common, wm_args), runs)
+    for job in (j for js in stages.values() for j in js):
+        job.threads = int(cfg.threads)
     for stage, jobs in stages.items():
         launch(stage, jobs, cfg, launcher)
     jobs = [j for js in stages.values() for j in js]

@@ -162,6 +162,25 @@ def test_a_job_is_skipped_when_finished_and_resumed_when_it_has_a_checkpoint(tmp
     assert out["status"] == "failed" and "IndexError" in Path(out["log"]).read_text()
 
 
+def test_a_job_runs_with_its_number_of_threads(tmp_path):
+    """``Job.threads`` sets the OpenMP/MKL threads of the job's process (1 unless told)."""
+    from torchrl_maple.baselines.sweep import Job, execute
+
+    script = tmp_path / "recipe.py"
+    script.write_text(
+        "import os, sys, pathlib\n"
+        "env = [os.environ[k] for k in ('OMP_NUM_THREADS', 'MKL_NUM_THREADS')]\n"
+        "pathlib.Path(sys.argv[1]).write_text(' '.join(env))\n"
+    )
+    for threads, expected in ((None, "1 1"), (3, "3 3")):
+        run = tmp_path / f"run_{threads}"
+        job = Job("t/a/seed_0", [str(script), str(run / "done")], str(run), str(run / "done"))
+        if threads is not None:
+            job = Job(**{**job.to_dict(), "threads": threads})  # as a plan file restores it
+        assert execute(job)["status"] == "done"
+        assert (run / "done").read_text() == expected
+
+
 def test_schedule_runs_model_free_jobs_beside_the_world_models_costliest_first(tmp_path):
     """World models and the baselines share the first launch; MAPLE/MOPO wait for the second."""
     from torchrl_maple.baselines.sweep import run_jobs, schedule, world_model_jobs

@@ -103,6 +103,7 @@ CASES = [
     ("bench-seeds-repeat", "benchmark", ["seeds=[0,0]"], "seeds=[0, 0]"),
     ("bench-seeds-negative", "benchmark", ["seeds=[-1]"], "seeds=[-1]"),
     ("bench-n-jobs", "benchmark", ["n_jobs=0"], "n_jobs=0"),
+    ("bench-threads", "benchmark", ["threads=0"], "threads=0"),
     ("bench-dataset-size", "benchmark", ["dataset_size=-1"], "dataset_size=-1"),
     ("bench-report", "benchmark", ["report=maybe"], "report='maybe'"),
     ("bench-budget", "benchmark", ["budget.updates=-1"], "budget.updates=-1"),

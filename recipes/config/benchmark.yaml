@@ -16,6 +16,7 @@ dataset_dir: null       # null: <root>/datasets; missing datasets are collected 
 dataset_size: null      # null: the budget's dataset_size (smoke 2,000; cpu and paper 200,000)
 dataset_seed: 0
 n_jobs: 2               # parallel jobs of the joblib launcher
+threads: 1              # torch/OpenMP threads per job; keep n_jobs x threads <= the cores
 report: true            # write <root>/report (python -m torchrl_maple.report) at the end
 stage: plan             # internal: plan (the driver) | job (one job, run by the launcher)
 plan: null              # internal: the plan file of a stage

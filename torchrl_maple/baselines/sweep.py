@@ -52,6 +52,7 @@ class Job:
     done_file: str
     resume_file: str | None = None
     meta: dict = field(default_factory=dict)
+    threads: int = 1  # torch, OpenMP and MKL threads of the job's process
 
     def finished(self) -> bool:
         return os.path.isfile(self.done_file)
@@ -254,7 +255,8 @@ def lock_held(directory: str | os.PathLike) -> bool:
 
 
 def execute(job: Job) -> dict:
-    """Run ``job`` in a subprocess with one torch thread (log: ``<directory>/job.log``).
+    """Run ``job`` in a subprocess with ``job.threads`` OpenMP/MKL threads (default 1; the
+    recipe's own ``threads=`` sets torch's; log: ``<directory>/job.log``).
 
     Returns ``{"name", "status": "skipped" | "busy" | "done" | "failed", "returncode", "log"}``
     (``busy``: another sweep runs it now); never raises for a failed run, so that one bad run
@@ -271,7 +273,8 @@ def execute(job: Job) -> dict:
         argv = list(job.argv)
         if job.resume_file and os.path.isfile(job.resume_file):
             argv.append("resume=true")
-        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        threads = str(int(job.threads))
+        env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
         with open(log, "a") as f:
             proc = subprocess.run(
                 [sys.executable, *argv], stdout=f, stderr=subprocess.STDOUT, env=env

@@ -128,6 +128,7 @@ def check_benchmark(cfg: DictConfig) -> None:
     plain = _plain(cfg)
     check_sweep(plain.get("tasks"), plain.get("algos"), plain.get("seeds"))
     positive_int("n_jobs", plain.get("n_jobs"))
+    positive_int("threads", plain.get("threads"))
     positive_int("dataset_size", plain.get("dataset_size"), optional=True)
     check_seed("dataset_seed", plain.get("dataset_seed"))
     check_bool("report", plain.get("report"))
