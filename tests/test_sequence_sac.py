@@ -176,6 +176,40 @@ def test_td_target_matches_hand_computation():
     torch.testing.assert_close(target[0], steps["next", "reward"][0].squeeze(-1))
 
 
+def test_td_target_is_clamped_to_the_bounds_and_only_the_target():
+    """``q_target_bounds`` clamps the TD target (the authors' code) and nothing else: the same
+    sampled next actions give ``clamp(unclamped target)``; the critic loss regresses onto it."""
+    from torchrl_maple.objectives import q_target_bounds
+
+    for recurrent in (True, False):
+        loss, steps = _loss(recurrent=recurrent), _segments()
+        _, critic_td = loss.sac_inputs(steps)
+        torch.manual_seed(3)
+        free = loss.sac._compute_target_v2(critic_td)
+        low, high = free.quantile(0.25).item(), free.quantile(0.75).item()
+        loss.set_q_target_bounds((low, high))
+        assert loss.q_target_bounds == (low, high)
+        torch.manual_seed(3)
+        clamped = loss.sac._compute_target_v2(critic_td)
+        torch.testing.assert_close(clamped, free.clamp(low, high))
+        assert (clamped != free).any() and (clamped == free).any()
+        loss.set_q_target_bounds(None)
+        torch.manual_seed(3)
+        torch.testing.assert_close(loss.sac._compute_target_v2(critic_td), free)
+        assert set(loss.state_dict()) == set(_loss(recurrent=recurrent).state_dict())
+    with pytest.raises(ValueError, match="low < high"):
+        loss.set_q_target_bounds((1.0, 1.0))
+    # hand: rewards in [-2, 3], lambda 0.5, U <= 4, gamma 0.8 -> [(-2 - 2) / 0.2, 3 / 0.2]
+    assert q_target_bounds(torch.tensor([[-2.0], [1.0], [3.0]]), 0.8, 0.5, 4.0) == pytest.approx(
+        (-20.0, 15.0)
+    )
+    assert q_target_bounds(torch.tensor([1.0, 2.0]), 0.5, 1.0, None) == (float("-inf"), 4.0)
+    assert q_target_bounds(torch.tensor([1.0, 2.0]), 0.5) == (2.0, 4.0)
+    for bad in ((torch.tensor([1.0, float("nan")]), 0.9), (torch.tensor([1.0]), 1.0)):
+        with pytest.raises(ValueError, match="Q target bounds"):
+            q_target_bounds(*bad)
+
+
 def test_one_step_changes_every_parameter_and_mopo_mode():
     for recurrent in (True, False):
         loss = _loss(recurrent=recurrent)

@@ -176,6 +176,10 @@ def check_algo_config(algo: Mapping, env_id: str | None = None, prefix: str = "a
     one_of(
         f"{prefix}.member_choice", algo.get("member_choice", "trajectory"), ("trajectory", "step")
     )
+    clip = algo.get("q_target_clip", False)
+    if not isinstance(clip, bool):
+        key = f"{prefix}.q_target_clip"
+        raise ConfigError(key, clip, "must be true or false", f"set {key}=true or {key}=false")
     rule = algo.get("termination") or env_id
     if rule is not None:
         try:

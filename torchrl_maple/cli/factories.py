@@ -18,7 +18,7 @@ from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl, resol
 from torchrl_maple.envs import env_action_bounds, make_model_env
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.evaluation import gym_env_factory
-from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss
+from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss, q_target_bounds
 from torchrl_maple.precision import DEFAULT_PRECISION, resolve_precision
 from torchrl_maple.trainers import (
     Checkpointing,
@@ -209,6 +209,12 @@ def make_trainer(
     precision = cfg.get("precision", DEFAULT_PRECISION)
     log_precision(precision, cfg.get("device", "cpu"), algo.name)
     loss = make_loss(algo, tcfg, dataset.observation_dim, dataset.action_dim, bounds, precision)
+    if algo.get("q_target_clip", False):
+        low, high = q_target_bounds(
+            dataset.data["next", "reward"], tcfg.gamma, algo.penalty_coef, algo.penalty_clip
+        )
+        loss.set_q_target_bounds((low, high))
+        log.info("%s: TD targets clamped to [%.1f, %.1f]", algo.name, low, high)
     config = MapleConfig(
         horizon=int(algo.horizon),
         rollout_batch_size=tcfg.rollout_batch_size,

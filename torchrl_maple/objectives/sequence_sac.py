@@ -30,6 +30,7 @@ run as one batched network (:mod:`torchrl_maple.modules.twin_critic`) in both pr
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -116,6 +117,21 @@ def zero_padding(steps: TensorDictBase, keys) -> TensorDictBase:
     return out
 
 
+class ClippedTargetSACLoss(SACLoss):
+    """TorchRL's ``SACLoss`` whose TD target ``r + gamma * (min Q' - alpha * log pi')`` is clamped
+    to ``target_bounds`` (``None``: unclamped, exactly ``SACLoss``), as the MAPLE authors' code
+    does (:func:`~torchrl_maple.objectives.target_bounds.q_target_bounds`). The bounds are plain
+    floats, not buffers, so the state dict is ``SACLoss``'s."""
+
+    target_bounds: tuple[float, float] | None = None
+
+    def _compute_target_v2(self, tensordict) -> torch.Tensor:
+        target = super()._compute_target_v2(tensordict)
+        if self.target_bounds is None:
+            return target
+        return target.clamp(*self.target_bounds)
+
+
 class SequenceSACLoss(LossModule):
     """SAC on ``[B, T]`` segments with recurrent context extractors run outside ``SACLoss``.
 
@@ -131,6 +147,9 @@ class SequenceSACLoss(LossModule):
         alpha_init: initial entropy temperature (learned).
         loss_function: Q regression loss (``"l2"`` as the SAC baselines).
         precision: ``"bf16"`` (default) or ``"fp32"`` (see the module doc).
+        q_target_bounds: ``(low, high)`` to clamp the TD target to (the MAPLE authors' code:
+            :func:`~torchrl_maple.objectives.target_bounds.q_target_bounds`); ``None``
+            (default) leaves it unclamped. ``set_q_target_bounds`` changes it later.
 
     The ``forward`` returns a TensorDict of scalar losses (``loss_actor``, ``loss_qvalue``,
     ``loss_alpha``, summing them and one backward trains every part) and detached diagnostics
@@ -183,12 +202,13 @@ class SequenceSACLoss(LossModule):
         target_entropy: float | None = None,
         loss_function: str = "l2",
         precision: str = DEFAULT_PRECISION,
+        q_target_bounds: tuple[float, float] | None = None,
     ):
         super().__init__()
         _check_loss_args(policy_context, value_context, gamma)
         self.precision = check_precision(precision)
         self.policy_context, self.value_context = policy_context, value_context
-        self.sac = SACLoss(
+        self.sac = ClippedTargetSACLoss(
             actor,
             critic,
             num_qvalue_nets=2,
@@ -204,6 +224,21 @@ class SequenceSACLoss(LossModule):
         _ = self.sac.target_entropy  # materialise the lazy buffer: state_dicts match from the start
         self.sac.make_value_estimator(gamma=gamma)
         self.gamma = gamma
+        self.set_q_target_bounds(q_target_bounds)
+
+    @property
+    def q_target_bounds(self) -> tuple[float, float] | None:
+        """The interval the TD target is clamped to (``None``: not clamped)."""
+        return self.sac.target_bounds
+
+    def set_q_target_bounds(self, bounds: tuple[float, float] | None) -> None:
+        """Clamp the TD target to ``bounds = (low, high)`` from now on (``None``: stop)."""
+        if bounds is not None:
+            low, high = (float(b) for b in bounds)
+            if math.isnan(low) or math.isnan(high) or low >= high:
+                raise ValueError(f"q_target_bounds must be (low, high), low < high; got {bounds}")
+            bounds = (low, high)
+        self.sac.target_bounds = bounds
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         sac_keys = {

@@ -13,6 +13,7 @@ algo:
   penalty_over: all
   member_choice: trajectory
   termination: null
+  q_target_clip: false      # MOPO's code has no clamp
 world_model:
   num_members: 7
   num_elites: 5

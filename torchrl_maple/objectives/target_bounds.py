@@ -1,0 +1,47 @@
+"""Bounds of the TD target from the data's rewards, as the MAPLE authors' code clips it.
+
+A discounted return of rewards in ``[r_lo, r_hi]`` lies in ``[r_lo, r_hi] / (1 - gamma)``. The
+reference MAPLE implementation (TensorFlow) clamps every Q target to that interval, with ``r_hi``
+the largest reward of the offline data and ``r_lo`` its smallest minus the largest penalty
+``lambda * clip(U)`` a model step can subtract. The paper does not mention it; without it, the
+critics of a cpu-budget HalfCheetah-medium run here diverged (Q ~3,600 after 16,000 updates,
+where no return can exceed ~1,000), so MAPLE's configs keep it (README, Deviations).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+
+def q_target_bounds(
+    rewards: torch.Tensor,
+    gamma: float,
+    penalty_coef: float | None = 0.0,
+    penalty_clip: float | None = None,
+) -> tuple[float, float]:
+    """``((min r - lambda * clip) / (1 - gamma), max r / (1 - gamma))``.
+
+    Args:
+        rewards: the offline data's rewards (any shape, finite).
+        gamma: the discount, in ``[0, 1)``.
+        penalty_coef: ``lambda`` of the model env's penalized reward ``r - lambda * U``.
+        penalty_clip: the largest ``U``; ``None`` (unclipped U) leaves the lower bound at ``-inf``
+            whenever ``lambda > 0``.
+
+    Examples:
+        >>> q_target_bounds(torch.tensor([-1.0, 2.0, 3.0]), 0.9, 0.25, 40.0)
+        (-110.0, 30.0)
+    """
+    if not 0.0 <= gamma < 1.0:
+        raise ValueError(f"the Q target bounds need gamma in [0, 1), got {gamma}")
+    rewards = torch.as_tensor(rewards, dtype=torch.float64)
+    if rewards.numel() == 0 or not torch.isfinite(rewards).all():
+        raise ValueError("the Q target bounds need a non-empty tensor of finite rewards")
+    lam = float(penalty_coef or 0.0)
+    if lam > 0.0 and penalty_clip is None:
+        low = -math.inf
+    else:
+        low = (rewards.min().item() - lam * float(penalty_clip or 0.0)) / (1.0 - gamma)
+    return low, rewards.max().item() / (1.0 - gamma)
