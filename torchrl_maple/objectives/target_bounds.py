@@ -31,8 +31,8 @@ def q_target_bounds(
             whenever ``lambda > 0``.
 
     Examples:
-        >>> q_target_bounds(torch.tensor([-1.0, 2.0, 3.0]), 0.9, 0.25, 40.0)
-        (-110.0, 30.0)
+        >>> q_target_bounds(torch.tensor([-1.0, 2.0, 3.0]), 0.5, 0.25, 40.0)
+        (-22.0, 6.0)
     """
     if not 0.0 <= gamma < 1.0:
         raise ValueError(f"the Q target bounds need gamma in [0, 1), got {gamma}")
