@@ -130,6 +130,34 @@ def test_penalty_and_rewards_equal_hand_computation(precision):
             torch.testing.assert_close(nxt["prev_action"], td["action"])
 
 
+def test_reward_bounds_clip_only_the_penalized_reward():
+    """``reward_bounds`` (the authors' per-step clip) clamps ``r - lambda * U``; the raw reward,
+    the penalty, the next state and the RNG stream stay those of the unclipped env."""
+    from torchrl_maple.objectives import penalized_reward_bounds
+
+    model = constant_model(logvars=(-1.0, 2.0, -3.0, 0.2))
+    outs = {}
+    for bounds in (None, (-0.3, 0.4)):
+        env = EnsembleModelEnv(
+            model, stats=_stats(), termination="none", penalty_coef=0.25, reward_bounds=bounds
+        )
+        env.set_seed(7)
+        td = env.reset(_start())
+        td["action"] = torch.zeros(6, DA)
+        outs[bounds] = env.step(td)["next"]
+    free, clipped = outs[None], outs[(-0.3, 0.4)]
+    for key in ("raw_reward", "penalty", "observation"):
+        torch.testing.assert_close(clipped[key], free[key])
+    torch.testing.assert_close(clipped["reward"], free["reward"].clamp(-0.3, 0.4))
+    assert (clipped["reward"] != free["reward"]).any()
+    with pytest.raises(ValueError, match="reward_bounds"):
+        EnsembleModelEnv(model, stats=_stats(), termination="none", reward_bounds=(1.0, 0.0))
+    # hand: rewards in [-2, 3], lambda 0.5, U <= 4 -> [-2 - 2, 3]
+    r = torch.tensor([-2.0, 1.0, 3.0])
+    assert penalized_reward_bounds(r, 0.5, 4.0) == (-4.0, 3.0)
+    assert penalized_reward_bounds(r, 0.5, None) == (float("-inf"), 3.0)
+
+
 def test_rollout_keeps_model_index_fixed_and_drawn_from_elites():
     env = EnsembleModelEnv(constant_model(), stats=_stats(), termination="none")
     env.set_seed(0)

@@ -26,6 +26,7 @@ CASES = [
     # recipes/maple.py
     ("maple-budget-updates-negative", "maple", [D, "budget.updates=-5"], "budget.updates=-5"),
     ("maple-q-target-clip", "maple", [D, "algo.q_target_clip=maybe"], "algo.q_target_clip"),
+    ("maple-reward-clip", "maple", [D, "algo.reward_clip=1"], "algo.reward_clip"),
     ("maple-budget-updates-nan", "maple", [D, "budget.updates=nan"], "budget.updates=nan"),
     ("maple-budget-not-multiple", "maple", [D, "budget.updates=1500"], "budget.updates=1500"),
     (

@@ -58,14 +58,16 @@ def test_smoke_run_writes_summary(halfcheetah_5k, tmp_path, algo, horizon, coef)
     assert (tmp_path / "world_model.pt").exists()
     assert (tmp_path / "checkpoints" / "checkpoint.pt").exists()
     assert any(p.suffix == ".csv" for p in (tmp_path / "logs").rglob("*"))
-    # MAPLE clamps its TD targets to the data's reward range (hand: lambda 0.25, U <= 40, gamma
-    # 0.99), as the authors' code does; MOPO does not
+    # MAPLE clips its imagined rewards and clamps its TD targets to the data's reward range
+    # (hand: lambda 0.25, U <= 40, gamma 0.99), as the authors' code does; MOPO does not
     with h5py.File(path) as f:
         r = f["rewards"][:]
     low, high = (r.min() - 0.25 * 40.0) / 0.01, r.max() / 0.01
     log = (tmp_path / "maple.log").read_text()
     clamped = f"{algo}: TD targets clamped to [{low:.1f}, {high:.1f}]"
     assert (clamped in log) == (algo == "maple"), log[-2000:]
+    clipped = f"{algo}: imagined rewards clipped to [{r.min() - 10.0:.2f}, {r.max():.2f}]"
+    assert (clipped in log) == (algo == "maple"), log[-2000:]
 
 
 def test_cfg_job_shows_the_run(halfcheetah_5k, tmp_path):

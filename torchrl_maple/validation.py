@@ -176,10 +176,11 @@ def check_algo_config(algo: Mapping, env_id: str | None = None, prefix: str = "a
     one_of(
         f"{prefix}.member_choice", algo.get("member_choice", "trajectory"), ("trajectory", "step")
     )
-    clip = algo.get("q_target_clip", False)
-    if not isinstance(clip, bool):
-        key = f"{prefix}.q_target_clip"
-        raise ConfigError(key, clip, "must be true or false", f"set {key}=true or {key}=false")
+    for name in ("q_target_clip", "reward_clip"):
+        flag = algo.get(name, False)
+        if not isinstance(flag, bool):
+            key = f"{prefix}.{name}"
+            raise ConfigError(key, flag, "must be true or false", f"set {key}=true or {key}=false")
     rule = algo.get("termination") or env_id
     if rule is not None:
         try:

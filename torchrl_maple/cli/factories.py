@@ -18,7 +18,12 @@ from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl, resol
 from torchrl_maple.envs import env_action_bounds, make_model_env
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.evaluation import gym_env_factory
-from torchrl_maple.objectives import SequenceSACLoss, make_maple_loss, q_target_bounds
+from torchrl_maple.objectives import (
+    SequenceSACLoss,
+    make_maple_loss,
+    penalized_reward_bounds,
+    q_target_bounds,
+)
 from torchrl_maple.precision import DEFAULT_PRECISION, resolve_precision
 from torchrl_maple.trainers import (
     Checkpointing,
@@ -158,7 +163,14 @@ def make_env(
     device="cpu",
     precision: str = DEFAULT_PRECISION,
 ):
-    """The model env owns lambda, the clip of U, the termination rule and the state bounds."""
+    """The model env owns lambda, the clip of U, the termination rule and the state bounds (and
+    with ``algo.reward_clip`` the clip of the penalized reward to the data's range)."""
+    reward_bounds = None
+    if algo.get("reward_clip", False):
+        reward_bounds = penalized_reward_bounds(
+            dataset.data["next", "reward"], algo.penalty_coef, algo.penalty_clip
+        )
+        log.info("%s: imagined rewards clipped to [%.2f, %.2f]", algo.name, *reward_bounds)
     return make_model_env(
         model,
         dataset,
@@ -167,6 +179,7 @@ def make_env(
         termination=algo.termination or env_id,
         penalty_coef=algo.penalty_coef,
         penalty_clip=algo.penalty_clip,
+        reward_bounds=reward_bounds,
         penalty_over=algo.penalty_over,
         member_choice=algo.member_choice,
         action_bounds=env_action_bounds(env_id),

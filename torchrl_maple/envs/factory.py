@@ -55,8 +55,8 @@ def make_model_env(
         termination: a rule name, env id or callable; default: the dataset's ``env_id``.
         action_bounds: default: the action space of the dataset's env (else ``(-1, 1)``).
         **options: the other :class:`EnsembleModelEnv` arguments (``penalty_coef``,
-            ``penalty_clip``, ``penalty_over``, ``member_choice``, ``clip_bounds``,
-            ``chunk_size``, ``device``).
+            ``penalty_clip``, ``reward_bounds``, ``penalty_over``, ``member_choice``,
+            ``clip_bounds``, ``chunk_size``, ``device``).
 
     Examples:
         >>> from torchrl.envs.utils import check_env_specs

@@ -7,6 +7,8 @@ disagreement::
 
     r~ = r - lambda * clip(U(s, a), 0, penalty_clip),   U = max_i ||std_i(s, a)||_2
 
+(optionally clipped to ``reward_bounds``, as the authors' code clips it to the data's range)
+
 with the max over all members (TF) or the elites (PT) and the std over every output dimension,
 the reward's included. Termination comes from the task's rule on the *unclipped* next state;
 then the state is clipped to bounds from the data, and a state that left them terminates.
@@ -65,6 +67,9 @@ class EnsembleModelEnv(ModelBasedEnvBase):
             registered with ``register_termination``), an env id, or a callable rule.
         penalty_coef: ``lambda`` (MAPLE 0.25).
         penalty_clip: upper clip of ``U`` (paper 40; ``None``: no clip, as MOPO).
+        reward_bounds: ``(low, high)`` to clip the penalized reward ``r~`` to (the authors'
+            code: :func:`~torchrl_maple.objectives.penalized_reward_bounds` of the data);
+            ``None`` (default): unclipped. ``raw_reward`` and ``penalty`` are never clipped.
         penalty_over: ``"all"`` members (TF) or ``"elites"`` (PT; computes only the elites).
         member_choice: ``"trajectory"`` (paper, Alg. 1) or ``"step"`` (TF).
         clip_bounds: ``(low, high)`` scalars or ``[do]`` tensors; default
@@ -102,6 +107,7 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         termination: str | Callable = "halfcheetah",
         penalty_coef: float = 0.25,
         penalty_clip: float | None = 40.0,
+        reward_bounds: tuple[float, float] | None = None,
         penalty_over: str = "all",
         member_choice: str = "trajectory",
         clip_bounds=None,
@@ -117,6 +123,7 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         _check_options(model, stats, penalty_over, member_choice, penalty_coef, penalty_clip)
         self.termination_fn = get_termination(termination)
         self.penalty_coef, self.penalty_clip = float(penalty_coef), penalty_clip
+        self.reward_bounds = _check_reward_bounds(reward_bounds)
         self.penalty_over, self.member_choice = penalty_over, member_choice
         self.carry_prev_action, self.chunk_size = carry_prev_action, chunk_size
         self.recurrent_states = {k: tuple(v) for k, v in (recurrent_states or {}).items()}
@@ -299,10 +306,13 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         out_of_bounds = ~((next_obs >= self.obs_low) & (next_obs <= self.obs_high)).all(-1, True)
         terminated = terminated | out_of_bounds
         next_obs = torch.nan_to_num(next_obs).clamp_(self.obs_low, self.obs_high)
+        penalized = reward - self.penalty_coef * penalty
+        if self.reward_bounds is not None:
+            penalized = penalized.clamp(*self.reward_bounds)
         out = TensorDict(
             {
                 K.OBSERVATION: next_obs,
-                K.REWARD: reward - self.penalty_coef * penalty,
+                K.REWARD: penalized,
                 K.RAW_REWARD: reward,
                 K.PENALTY: penalty,
                 K.TERMINATED: terminated,
@@ -334,6 +344,15 @@ _NEXT_ONLY = {K.REWARD, K.RAW_REWARD, K.PENALTY, K.DONE, K.TERMINATED, K.TRUNCAT
 
 def _as_tuple(key) -> tuple:
     return key if isinstance(key, tuple) else (key,)
+
+
+def _check_reward_bounds(bounds) -> tuple[float, float] | None:
+    if bounds is None:
+        return None
+    low, high = (float(b) for b in bounds)
+    if not low < high:  # also NaN
+        raise ValueError(f"reward_bounds must be (low, high) with low < high, got {bounds}")
+    return low, high
 
 
 def _check_options(model, stats, penalty_over, member_choice, penalty_coef, penalty_clip) -> None:

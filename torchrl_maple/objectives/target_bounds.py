@@ -1,11 +1,14 @@
-"""Bounds of the TD target from the data's rewards, as the MAPLE authors' code clips it.
+"""Bounds of the imagined reward and of the TD target from the data's rewards, as the MAPLE
+authors' code clips them.
 
 A discounted return of rewards in ``[r_lo, r_hi]`` lies in ``[r_lo, r_hi] / (1 - gamma)``. The
-reference MAPLE implementation (TensorFlow) clamps every Q target to that interval, with ``r_hi``
+reference MAPLE implementation (TensorFlow) clips each imagined reward to ``[r_lo, r_hi]`` and
+clamps every Q target to ``[r_lo, r_hi] / (1 - gamma)``, with ``r_hi``
 the largest reward of the offline data and ``r_lo`` its smallest minus the largest penalty
 ``lambda * clip(U)`` a model step can subtract. The paper does not mention it; without it, the
 critics of a cpu-budget HalfCheetah-medium run here diverged (Q ~3,600 after 16,000 updates,
-where no return can exceed ~1,000), so MAPLE's configs keep it (README, Deviations).
+where no return can exceed ~700), and its model rewards reached 21 (1 % above 11) where the
+data's largest is 6.8; so MAPLE's configs keep both clips (README, Deviations).
 """
 
 from __future__ import annotations
@@ -13,6 +16,29 @@ from __future__ import annotations
 import math
 
 import torch
+
+
+def penalized_reward_bounds(
+    rewards: torch.Tensor, penalty_coef: float | None = 0.0, penalty_clip: float | None = None
+) -> tuple[float, float]:
+    """``(min r - lambda * clip, max r)`` over the offline data's ``rewards``: the range of an
+    imagined penalized reward ``r - lambda * clip(U)`` whose ``r`` stays within the data's (the
+    authors' code clips each imagined reward to it). ``penalty_clip=None`` with ``lambda > 0``:
+    ``-inf`` below.
+
+    Examples:
+        >>> penalized_reward_bounds(torch.tensor([-1.0, 2.0, 3.0]), 0.25, 40.0)
+        (-11.0, 3.0)
+    """
+    rewards = torch.as_tensor(rewards, dtype=torch.float64)
+    if rewards.numel() == 0 or not torch.isfinite(rewards).all():
+        raise ValueError("the reward bounds need a non-empty tensor of finite rewards")
+    lam = float(penalty_coef or 0.0)
+    if lam > 0.0 and penalty_clip is None:
+        low = -math.inf
+    else:
+        low = rewards.min().item() - lam * float(penalty_clip or 0.0)
+    return low, rewards.max().item()
 
 
 def q_target_bounds(
@@ -36,12 +62,8 @@ def q_target_bounds(
     """
     if not 0.0 <= gamma < 1.0:
         raise ValueError(f"the Q target bounds need gamma in [0, 1), got {gamma}")
-    rewards = torch.as_tensor(rewards, dtype=torch.float64)
-    if rewards.numel() == 0 or not torch.isfinite(rewards).all():
-        raise ValueError("the Q target bounds need a non-empty tensor of finite rewards")
-    lam = float(penalty_coef or 0.0)
-    if lam > 0.0 and penalty_clip is None:
-        low = -math.inf
-    else:
-        low = (rewards.min().item() - lam * float(penalty_clip or 0.0)) / (1.0 - gamma)
-    return low, rewards.max().item() / (1.0 - gamma)
+    try:
+        low, high = penalized_reward_bounds(rewards, penalty_coef, penalty_clip)
+    except ValueError as err:
+        raise ValueError(str(err).replace("reward bounds", "Q target bounds")) from None
+    return low / (1.0 - gamma), high / (1.0 - gamma)

@@ -15,7 +15,8 @@ algo:
   penalty_over: all
   member_choice: trajectory
   termination: null
-  q_target_clip: true      # as MAPLE
+  q_target_clip: true     # as MAPLE
+  reward_clip: true       # as MAPLE
 world_model:
   num_members: 200
   num_elites: null          # null: int(m / 7 * 5) = 142

@@ -13,7 +13,8 @@ algo:
   penalty_over: all
   member_choice: trajectory
   termination: null
-  q_target_clip: false      # MOPO's code has no clamp
+  q_target_clip: false    # MOPO's code clamps no target
+  reward_clip: false      # and clips no reward
 world_model:
   num_members: 7
   num_elites: 5

@@ -11,4 +11,5 @@ penalty_clip: 40.0
 penalty_over: all
 member_choice: trajectory
 termination: null
-q_target_clip: true        # as MAPLE (the authors' code)
+q_target_clip: true       # as MAPLE (the authors' code)
+reward_clip: true         # as MAPLE
