@@ -116,6 +116,7 @@ def plan_and_run(cfg: DictConfig) -> dict:
     size = int(cfg.dataset_size or budget.get("dataset_size") or 200_000)
     collected = collect_missing(cfg, dataset_dir, size)
     budget_args, launcher = _forwarded(HydraConfig.get())
+    threads = f"threads={int(cfg.threads)}"
 
     def wm_args(setting: str) -> list[str]:
         wm = resolve_budget(budget, setting)["world_model"]
@@ -123,8 +124,6 @@ def plan_and_run(cfg: DictConfig) -> dict:
 
     def run_args(algo: str) -> list[str]:
         return [*budget_args, "progress=false", threads]
-
-    threads = f"threads={int(cfg.threads)}"
 
     common = (
         root,

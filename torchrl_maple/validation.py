@@ -50,6 +50,16 @@ def positive_int(key: str, value, *, optional: bool = False, minimum: int = 1) -
         raise ConfigError(key, value, f"must be an integer >= {minimum}", f"set {key}=<int>")
 
 
+def check_interval(name: str, bounds) -> tuple[float, float] | None:
+    """``bounds`` is ``None`` or ``(low, high)`` with ``low < high`` (no NaN); returns floats."""
+    if bounds is None:
+        return None
+    low, high = (float(b) for b in bounds)
+    if not low < high:  # also NaN
+        raise ValueError(f"{name} must be (low, high) with low < high, got {bounds}")
+    return low, high
+
+
 def number_in(
     key: str,
     value,
@@ -176,11 +186,6 @@ def check_algo_config(algo: Mapping, env_id: str | None = None, prefix: str = "a
     one_of(
         f"{prefix}.member_choice", algo.get("member_choice", "trajectory"), ("trajectory", "step")
     )
-    for name in ("q_target_clip", "reward_clip"):
-        flag = algo.get(name, False)
-        if not isinstance(flag, bool):
-            key = f"{prefix}.{name}"
-            raise ConfigError(key, flag, "must be true or false", f"set {key}=true or {key}=false")
     rule = algo.get("termination") or env_id
     if rule is not None:
         try:

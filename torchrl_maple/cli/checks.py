@@ -96,8 +96,9 @@ def check_world_model_run(cfg: DictConfig) -> None:
     check_dataset_config(plain.get("dataset") or {})
     _not_a_file("checkpoint_dir", plain.get("checkpoint_dir"))
     algo = plain.get("algo") or {}
-    if "context" in algo:
-        check_bool("algo.context", algo["context"])
+    for flag in ("context", "q_target_clip", "reward_clip"):
+        if flag in algo:
+            check_bool(f"algo.{flag}", algo[flag])
     precision = (plain.get("world_model") or {}).get("precision")
     if precision is not None:
         check_precision_setting("world_model.precision", precision)

@@ -31,6 +31,7 @@ from torchrl_maple.envs.termination import get_termination
 from torchrl_maple.modules.dynamics import GaussianEnsemble
 from torchrl_maple.modules.mixed_precision import mixed_precision_policy
 from torchrl_maple.precision import DEFAULT_PRECISION, check_precision
+from torchrl_maple.validation import check_interval
 
 
 def default_clip_bounds(stats: DatasetStats) -> tuple[torch.Tensor, torch.Tensor]:
@@ -123,7 +124,7 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         _check_options(model, stats, penalty_over, member_choice, penalty_coef, penalty_clip)
         self.termination_fn = get_termination(termination)
         self.penalty_coef, self.penalty_clip = float(penalty_coef), penalty_clip
-        self.reward_bounds = _check_reward_bounds(reward_bounds)
+        self.reward_bounds = check_interval("reward_bounds", reward_bounds)
         self.penalty_over, self.member_choice = penalty_over, member_choice
         self.carry_prev_action, self.chunk_size = carry_prev_action, chunk_size
         self.recurrent_states = {k: tuple(v) for k, v in (recurrent_states or {}).items()}
@@ -344,15 +345,6 @@ _NEXT_ONLY = {K.REWARD, K.RAW_REWARD, K.PENALTY, K.DONE, K.TERMINATED, K.TRUNCAT
 
 def _as_tuple(key) -> tuple:
     return key if isinstance(key, tuple) else (key,)
-
-
-def _check_reward_bounds(bounds) -> tuple[float, float] | None:
-    if bounds is None:
-        return None
-    low, high = (float(b) for b in bounds)
-    if not low < high:  # also NaN
-        raise ValueError(f"reward_bounds must be (low, high) with low < high, got {bounds}")
-    return low, high
 
 
 def _check_options(model, stats, penalty_over, member_choice, penalty_coef, penalty_clip) -> None:

@@ -30,7 +30,6 @@ run as one batched network (:mod:`torchrl_maple.modules.twin_critic`) in both pr
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
@@ -51,6 +50,7 @@ from torchrl_maple.precision import (
     check_precision,
     resolve_precision,
 )
+from torchrl_maple.validation import check_interval
 
 
 def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase, keys=None) -> tuple:
@@ -233,12 +233,7 @@ class SequenceSACLoss(LossModule):
 
     def set_q_target_bounds(self, bounds: tuple[float, float] | None) -> None:
         """Clamp the TD target to ``bounds = (low, high)`` from now on (``None``: stop)."""
-        if bounds is not None:
-            low, high = (float(b) for b in bounds)
-            if math.isnan(low) or math.isnan(high) or low >= high:
-                raise ValueError(f"q_target_bounds must be (low, high), low < high; got {bounds}")
-            bounds = (low, high)
-        self.sac.target_bounds = bounds
+        self.sac.target_bounds = check_interval("q_target_bounds", bounds)
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         sac_keys = {

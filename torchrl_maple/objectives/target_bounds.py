@@ -18,6 +18,19 @@ import math
 import torch
 
 
+def _penalized_range(rewards, penalty_coef, penalty_clip, what: str) -> tuple[float, float]:
+    """``(min r - lambda * clip, max r)``; ``what`` names the bounds in the error."""
+    rewards = torch.as_tensor(rewards, dtype=torch.float64)
+    if rewards.numel() == 0 or not torch.isfinite(rewards).all():
+        raise ValueError(f"the {what} need a non-empty tensor of finite rewards")
+    lam = float(penalty_coef or 0.0)
+    if lam > 0.0 and penalty_clip is None:
+        low = -math.inf
+    else:
+        low = rewards.min().item() - lam * float(penalty_clip or 0.0)
+    return low, rewards.max().item()
+
+
 def penalized_reward_bounds(
     rewards: torch.Tensor, penalty_coef: float | None = 0.0, penalty_clip: float | None = None
 ) -> tuple[float, float]:
@@ -30,15 +43,7 @@ def penalized_reward_bounds(
         >>> penalized_reward_bounds(torch.tensor([-1.0, 2.0, 3.0]), 0.25, 40.0)
         (-11.0, 3.0)
     """
-    rewards = torch.as_tensor(rewards, dtype=torch.float64)
-    if rewards.numel() == 0 or not torch.isfinite(rewards).all():
-        raise ValueError("the reward bounds need a non-empty tensor of finite rewards")
-    lam = float(penalty_coef or 0.0)
-    if lam > 0.0 and penalty_clip is None:
-        low = -math.inf
-    else:
-        low = rewards.min().item() - lam * float(penalty_clip or 0.0)
-    return low, rewards.max().item()
+    return _penalized_range(rewards, penalty_coef, penalty_clip, "reward bounds")
 
 
 def q_target_bounds(
@@ -62,8 +67,5 @@ def q_target_bounds(
     """
     if not 0.0 <= gamma < 1.0:
         raise ValueError(f"the Q target bounds need gamma in [0, 1), got {gamma}")
-    try:
-        low, high = penalized_reward_bounds(rewards, penalty_coef, penalty_clip)
-    except ValueError as err:
-        raise ValueError(str(err).replace("reward bounds", "Q target bounds")) from None
+    low, high = _penalized_range(rewards, penalty_coef, penalty_clip, "Q target bounds")
     return low / (1.0 - gamma), high / (1.0 - gamma)
