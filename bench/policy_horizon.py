@@ -1,0 +1,117 @@
+"""How long does a deployed policy hold the data's behaviour in the real env? (a diagnostic)
+
+MAPLE and MOPO train their policy on short model rollouts (paper App. B: H = 10 steps for
+MAPLE-20) started from offline states; the real evaluation is one 1,000-step episode from the
+env's reset state. A policy that acts well for H steps from the data's states but cannot sustain
+it, or cannot start from rest, scores near zero in the evaluation although its imagined rewards
+look like the data's. This script measures both in the real MuJoCo env:
+
+- from ``--starts`` offline states (the env set to the state of each observation, root x = 0),
+  the mean real reward per step over each horizon in ``--horizons``, beside the data's;
+- from the reset state, one episode's real rewards against the world model's elite-mean
+  prediction of them, the penalty ``U`` and the next-state error on the policy's own states.
+
+    python bench/policy_horizon.py RUN_DIR [--world-model FILE] [--horizons 10 30 100]
+
+Works for the MuJoCo locomotion tasks whose observation is ``qpos[1:]`` then ``qvel``
+(HalfCheetah, Hopper, Walker2d v5; Hopper's and Walker2d's clipped ``qvel`` is set as observed).
+Prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from torchrl_maple import load_policy
+from torchrl_maple.data import read_d4rl
+from torchrl_maple.io import to_strict_json
+from torchrl_maple.trainers.world_model_io import load_world_model
+
+
+def from_data_states(policy, env, observations: np.ndarray, horizon: int) -> dict:
+    """Mean real reward per step over ``horizon`` steps from each offline observation."""
+    nq = env.unwrapped.model.nq
+    per_step, survived = [], []
+    for obs in observations:
+        env.reset(seed=0)
+        env.unwrapped.set_state(np.concatenate([[0.0], obs[: nq - 1]]), obs[nq - 1 :])
+        obs, total, steps = env.unwrapped._get_obs(), 0.0, 0
+        policy.reset()
+        for steps in range(1, horizon + 1):  # noqa: B007 - steps is read after the loop
+            obs, reward, terminated, _, _ = env.step(policy.act(obs))
+            total += reward
+            if terminated:
+                break
+        per_step.append(total / steps)
+        survived.append(steps == horizon)
+    return {
+        "horizon": horizon,
+        "reward_per_step": float(np.mean(per_step)),
+        "reward_per_step_min": float(np.min(per_step)),
+        "reward_per_step_max": float(np.max(per_step)),
+        "survived_fraction": float(np.mean(survived)),
+    }
+
+
+def model_gap_from_reset(policy, env, model) -> dict:
+    """One deterministic episode from reset: real vs the model's predicted rewards on it."""
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    rows = []
+    for _ in range(1000):
+        action = policy.act(obs)
+        next_obs, reward, terminated, truncated, _ = env.step(action)
+        rows.append((obs, action, reward, next_obs))
+        obs = next_obs
+        if terminated or truncated:
+            break
+    o, a, r, n = (torch.as_tensor(np.array(x), dtype=torch.float32) for x in zip(*rows))
+    with torch.no_grad():
+        mean, logvar = model(o, a)
+    elite = mean[model.elites]
+    penalty = logvar.exp().sqrt().norm(dim=-1).max(0).values
+    next_error = (o + elite[..., 1:].mean(0) - n).pow(2).mean(-1)
+    return {
+        "steps": len(rows),
+        "real_return": float(r.sum()),
+        "real_reward_per_step": float(r.mean()),
+        "model_reward_per_step": float(elite[..., 0].mean()),
+        "penalty_mean": float(penalty.mean()),
+        "next_obs_mse_mean": float(next_error.mean()),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir")
+    parser.add_argument("--world-model", default=None, help="default: the run's own")
+    parser.add_argument("--horizons", type=int, nargs="+", default=[10, 30, 100])
+    parser.add_argument("--starts", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    policy = load_policy(args.run_dir)
+    dataset = read_d4rl(policy.spec.extra["dataset"], env_id=policy.spec.env_id)
+    env = gym.make(policy.spec.env_id)
+    generator = torch.Generator().manual_seed(args.seed)
+    rows = torch.randint(len(dataset), (args.starts,), generator=generator)
+    observations = dataset.data["observation"][rows].double().numpy()
+    out = {
+        "run_dir": str(Path(args.run_dir)),
+        "data_reward_per_step": float(dataset.data["next", "reward"].mean()),
+        "from_data_states": [from_data_states(policy, env, observations, h) for h in args.horizons],
+    }
+    model_path = args.world_model or policy.spec.extra.get("world_model")
+    if model_path:
+        out["from_reset"] = model_gap_from_reset(policy, env, load_world_model(model_path, dataset))
+    print(json.dumps(to_strict_json(out), indent=1))
+
+
+if __name__ == "__main__":
+    main()
