@@ -34,14 +34,27 @@ from torchrl_maple.io import to_strict_json
 from torchrl_maple.trainers.world_model_io import load_world_model
 
 
+def set_state_from_observation(env, observation: np.ndarray) -> np.ndarray:
+    """Put the MuJoCo env in the state of ``observation`` (``qpos[1:]`` then ``qvel``, root x = 0)
+    and return the env's observation of it."""
+    model = env.unwrapped.model
+    if observation.shape != (model.nq - 1 + model.nv,):
+        raise ValueError(
+            f"an observation of shape {observation.shape} is not qpos[1:] + qvel of "
+            f"{env.spec.id if env.spec else env} (nq={model.nq}, nv={model.nv}); this diagnostic "
+            "supports the MuJoCo locomotion tasks (HalfCheetah, Hopper, Walker2d v5)"
+        )
+    env.reset(seed=0)
+    qpos = np.concatenate([[0.0], observation[: model.nq - 1]])
+    env.unwrapped.set_state(qpos, observation[model.nq - 1 :])
+    return env.unwrapped._get_obs()
+
+
 def from_data_states(policy, env, observations: np.ndarray, horizon: int) -> dict:
     """Mean real reward per step over ``horizon`` steps from each offline observation."""
-    nq = env.unwrapped.model.nq
     per_step, survived = [], []
-    for obs in observations:
-        env.reset(seed=0)
-        env.unwrapped.set_state(np.concatenate([[0.0], obs[: nq - 1]]), obs[nq - 1 :])
-        obs, total, steps = env.unwrapped._get_obs(), 0.0, 0
+    for start in observations:
+        obs, total, steps = set_state_from_observation(env, start), 0.0, 0
         policy.reset()
         for steps in range(1, horizon + 1):  # noqa: B007 - steps is read after the loop
             obs, reward, terminated, _, _ = env.step(policy.act(obs))
