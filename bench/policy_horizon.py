@@ -50,26 +50,37 @@ def set_state_from_observation(env, observation: np.ndarray) -> np.ndarray:
     return env.unwrapped._get_obs()
 
 
-def from_data_states(policy, env, observations: np.ndarray, horizon: int) -> dict:
-    """Mean real reward per step over ``horizon`` steps from each offline observation."""
-    per_step, survived = [], []
-    for start in observations:
-        obs, total, steps = set_state_from_observation(env, start), 0.0, 0
+def from_data_states(policy, env, observations: np.ndarray, horizons: list[int]) -> list[dict]:
+    """Mean real reward per step over each of ``horizons`` steps from each offline observation.
+
+    One rollout of ``max(horizons)`` steps per start serves every horizon: the policy acts
+    deterministically, so a shorter horizon's rollout is the longer one's prefix."""
+    longest = max(horizons)
+    rewards = np.zeros((len(observations), longest))
+    lengths = np.full(len(observations), longest)
+    for i, start in enumerate(observations):
+        obs = set_state_from_observation(env, start)
         policy.reset()
-        for steps in range(1, horizon + 1):  # noqa: B007 - steps is read after the loop
-            obs, reward, terminated, _, _ = env.step(policy.act(obs))
-            total += reward
+        for t in range(longest):
+            obs, rewards[i, t], terminated, _, _ = env.step(policy.act(obs))
             if terminated:
+                lengths[i] = t + 1
                 break
-        per_step.append(total / steps)
-        survived.append(steps == horizon)
-    return {
-        "horizon": horizon,
-        "reward_per_step": float(np.mean(per_step)),
-        "reward_per_step_min": float(np.min(per_step)),
-        "reward_per_step_max": float(np.max(per_step)),
-        "survived_fraction": float(np.mean(survived)),
-    }
+    totals = np.cumsum(rewards, axis=1)
+    out = []
+    for horizon in horizons:
+        steps = np.minimum(lengths, horizon)
+        per_step = totals[np.arange(len(observations)), steps - 1] / steps
+        out.append(
+            {
+                "horizon": horizon,
+                "reward_per_step": float(per_step.mean()),
+                "reward_per_step_min": float(per_step.min()),
+                "reward_per_step_max": float(per_step.max()),
+                "survived_fraction": float((steps == horizon).mean()),
+            }
+        )
+    return out
 
 
 def model_gap_from_reset(policy, env, model) -> dict:
@@ -118,7 +129,7 @@ def main() -> None:
     out = {
         "run_dir": str(Path(args.run_dir)),
         "data_reward_per_step": float(dataset.data["next", "reward"].mean()),
-        "from_data_states": [from_data_states(policy, env, observations, h) for h in args.horizons],
+        "from_data_states": from_data_states(policy, env, observations, args.horizons),
     }
     model_path = args.world_model or policy.spec.extra.get("world_model")
     if model_path:

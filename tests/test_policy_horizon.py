@@ -14,17 +14,17 @@ policy_horizon = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(policy_horizon)
 
 
-class ZeroPolicy:
-    """Acts with zeros; counts its resets."""
+class ConstantPolicy:
+    """Acts with ``value`` in every dimension; counts its resets."""
 
-    def __init__(self, action_dim):
-        self.action_dim, self.resets = action_dim, 0
+    def __init__(self, action_dim, value=0.0):
+        self.action_dim, self.value, self.resets = action_dim, value, 0
 
     def reset(self):
         self.resets += 1
 
     def act(self, observation):
-        return np.zeros(self.action_dim)
+        return np.full(self.action_dim, self.value)
 
 
 @pytest.mark.parametrize("env_id", ["HalfCheetah-v5", "Hopper-v5"])
@@ -45,10 +45,24 @@ def test_a_foreign_observation_is_refused_with_its_shape():
 def test_reward_per_step_matches_a_hand_rollout():
     env = gym.make("HalfCheetah-v5")
     start, _ = env.reset(seed=1)
-    policy = ZeroPolicy(6)
-    out = policy_horizon.from_data_states(policy, env, np.stack([start, start]), horizon=7)
+    policy = ConstantPolicy(6)
+    (out,) = policy_horizon.from_data_states(policy, env, np.stack([start, start]), [7])
     hand = gym.make("HalfCheetah-v5")
     policy_horizon.set_state_from_observation(hand, start)
     rewards = [hand.step(np.zeros(6))[1] for _ in range(7)]
     assert out["reward_per_step"] == pytest.approx(np.mean(rewards))
     assert out["survived_fraction"] == 1.0 and policy.resets == 2
+
+
+def test_each_horizon_equals_its_own_rollout():
+    """One rollout serves every horizon, also where the hopper falls (a constant 0.5 action
+    tips it over before 60 steps)."""
+    env = gym.make("Hopper-v5")
+    starts = np.stack([env.reset(seed=s)[0] for s in range(3)])
+    together = policy_horizon.from_data_states(ConstantPolicy(3, 0.5), env, starts, [5, 60])
+    apart = [
+        policy_horizon.from_data_states(ConstantPolicy(3, 0.5), env, starts, [h])[0]
+        for h in (5, 60)
+    ]
+    assert together == apart
+    assert [row["survived_fraction"] for row in together] == [1.0, 0.0]
