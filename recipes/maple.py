@@ -111,7 +111,8 @@ def main(cfg: DictConfig) -> dict:
         world_model={k: report[k] for k in report_keys if k in report},
     )
     summary["seconds"]["world_model"] = world_model_seconds
-    summary["seconds"]["total"] = time.perf_counter() - t0
+    # the run's wall-clock: this process, and the training loops of the ones it resumed
+    summary["seconds"]["total"] = time.perf_counter() - t0 + trainer.resumed_seconds
     summary["resolved_config"] = OmegaConf.to_container(cfg, resolve=True)
     summary = benchmark_summary(
         summary,

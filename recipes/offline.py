@@ -103,7 +103,8 @@ def main(cfg: DictConfig) -> dict:
     task = resolve_task(cfg, dataset, env_id)
     trainer = make_offline_trainer(cfg, dataset, env_id, out, budget)
     summary = trainer.train()
-    summary["seconds"]["total"] = time.perf_counter() - t0
+    # the run's wall-clock: this process, and the training loops of the ones it resumed
+    summary["seconds"]["total"] = time.perf_counter() - t0 + trainer.resumed_seconds
     summary["behavior_return"] = dataset.stats.return_mean
     summary = benchmark_summary(
         summary,

@@ -177,10 +177,14 @@ def test_resume_continues_where_the_killed_run_stopped(pendulum_medium, tmp_path
 
     reference = trainer(60, False, tmp_path / "ref")
     ref_summary = reference.train()
-    trainer(40, False, tmp_path / "run").train()  # "killed" after its checkpoint at 40
+    killed = trainer(40, False, tmp_path / "run").train()  # "killed" after its checkpoint at 40
     resumed = trainer(60, True, tmp_path / "run")
     summary = resumed.train()
     assert summary["updates"] == 60
+    # the run's training time sums its processes: the checkpoint carries the first one's
+    first = killed["seconds"]
+    assert sum(v for k, v in first.items() if k != "training") <= resumed.resumed_seconds
+    assert resumed.resumed_seconds <= first["training"] < summary["seconds"]["training"]
     assert [p["updates"] for p in summary["curve"]] == [20, 40, 60]
     ref_w = reference.baseline.loss.actor_network_params.flatten_keys().values()
     new_w = resumed.baseline.loss.actor_network_params.flatten_keys().values()

@@ -132,6 +132,8 @@ def test_resume_continues_a_run(halfcheetah_5k, tmp_path):
     _run(*common, "trainer.epochs=2", "resume=true")
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["epochs"] == 2  # the command line wins over the experiment
+    seconds = summary["seconds"]  # the run's time, both processes
+    assert seconds["total"] >= seconds["training"] > first["seconds"]["training"]
     assert [c["epoch"] for c in summary["curve"]] == [1, 2]
     assert summary["world_model"]["path"].endswith("world_model.pt")  # reused, not retrained
     assert (

@@ -129,6 +129,10 @@ class OfflineTrainer(Trainer):
         """Set by the checkpoint hook: the latest checkpoint written (or resumed from)."""
         self._finite: list[torch.Tensor] = []  # per step: is each loss finite (no sync)
         self.phase_seconds = {self.collect_phase: 0.0, self.update_phase: 0.0, "evaluation": 0.0}
+        self.resumed_seconds = 0.0
+        """Wall-clock seconds of the training loops of the earlier processes of this run (read
+        from the checkpoint it resumed from; 0 for a fresh run)."""
+        self._loop_t0: float | None = None
         self._own_ops = {stage: [] for stage in OWN_STAGES}
         self._setup_done, self._bar, self._t_mark = False, None, None
         self.register_op("process_optim_batch", self._next_batch)
@@ -226,7 +230,7 @@ class OfflineTrainer(Trainer):
             disable=not self.progress,
         )
         self.metrics = {"epoch": self.epoch + 1}
-        self._t_mark = time.perf_counter()
+        self._t_mark = self._loop_t0 = time.perf_counter()
         try:
             if self.epoch < self.epochs:
                 self._stop_training = False
@@ -267,6 +271,11 @@ class OfflineTrainer(Trainer):
         self.metrics = {"epoch": self.epoch + 1}
         self._t_mark = time.perf_counter()
 
+    def training_seconds(self) -> float:
+        """Wall-clock seconds in :meth:`train` over every process of this run (resumes summed)."""
+        now = 0.0 if self._loop_t0 is None else time.perf_counter() - self._loop_t0
+        return self.resumed_seconds + now
+
     # ------------------------------------------------------------------ state
     def checkpoint_state(self) -> dict:
         """What a checkpoint of this trainer holds (subclasses add their own entries)."""
@@ -276,6 +285,7 @@ class OfflineTrainer(Trainer):
             "optimizer": self.optimizer.state_dict(),
             "history": list(self.history),
             "phase_seconds": dict(self.phase_seconds),
+            "training_seconds": self.training_seconds(),
             "rng": {
                 "torch": torch.get_rng_state(),
                 "numpy": np.random.get_state(),
@@ -303,6 +313,10 @@ class OfflineTrainer(Trainer):
         self.epoch = int(state["epoch"])
         self.history = list(state["history"])
         self.phase_seconds.update(state["phase_seconds"])
+        # a checkpoint written before the loop's time was kept: its phases are a lower bound
+        self.resumed_seconds = float(
+            state.get("training_seconds", sum(state["phase_seconds"].values()))
+        )
         rng = state["rng"]
         torch.set_rng_state(rng["torch"])
         np.random.set_state(rng["numpy"])
@@ -315,7 +329,8 @@ class OfflineTrainer(Trainer):
             for m in self.history
             if "eval/return" in m
         ]
-        out = {"epochs": self.epoch, "seconds": dict(self.phase_seconds)}
+        seconds = {**self.phase_seconds, "training": self.training_seconds()}
+        out = {"epochs": self.epoch, "seconds": seconds}
         if scores:
             best = max(scores, key=lambda s: s[2])
             out.update(
