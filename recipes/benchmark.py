@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import subprocess
 import sys
 import time
@@ -41,6 +42,8 @@ from torchrl_maple.baselines.sweep import (
 from torchrl_maple.cli import check_benchmark, recipe
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
+
+log = logging.getLogger(__name__)
 
 RECIPES = Path(__file__).resolve().parent
 
@@ -154,7 +157,12 @@ def plan_and_run(cfg: DictConfig) -> dict:
     if cfg.report and any(j.finished() for j in runs):
         from torchrl_maple.report import write_report
 
-        summary["report"] = {k: str(v) for k, v in write_report(root, root / "report").items()}
+        try:
+            report = write_report(root, root / "report")
+            summary["report"] = {k: str(v) for k, v in report.items()}
+        except ValueError as err:  # a damaged summary.json: the sweep's record is kept
+            summary["report_error"] = str(err)
+            log.warning("no report: %s", err)
     atomic_write_json(summary, root / "benchmark.json")
     if failed:
         raise RuntimeError(

@@ -134,6 +134,13 @@ def test_smoke_sweep_writes_summaries_and_report_and_skips_finished_runs(tmp_pat
     assert again.returncode == 0, again.stderr[-3000:]
     assert "Launching jobs" not in again.stdout + again.stderr
     assert all(p.stat().st_mtime_ns == before[p] for p in summaries)
+    stray = tmp_path / "hopper-medium" / "bc" / "seed_7" / "summary.json"  # damaged by hand
+    stray.parent.mkdir()
+    stray.write_text('{"task": "hopper-medium", "algo": "bc", "last_normalized_score": NaN}')
+    third = _sweep(tmp_path)  # the report fails on it; the sweep's own record is still written
+    assert third.returncode == 0, third.stderr[-3000:]
+    record = json.loads((tmp_path / "benchmark.json").read_text())
+    assert "seed_7/summary.json" in record["report_error"] and "report" not in record
 
 
 def test_a_job_is_skipped_when_finished_and_resumed_when_it_has_a_checkpoint(tmp_path):

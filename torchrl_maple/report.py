@@ -143,11 +143,29 @@ def load_summaries(root: str | Path) -> list[dict]:
         raise FileNotFoundError(f"no results folder {root}: pass the sweep's root=DIR")
     out = []
     for path in sorted(root.rglob("summary.json")):
-        data = json.loads(path.read_text())
+        data = _read_summary(path, root)
         if isinstance(data, dict) and data.get("task") and data.get("algo"):
             data["_path"] = str(path)
             out.append(data)
     return out
+
+
+def _read_summary(path: Path, root: Path):
+    """One ``summary.json``; a file that is not JSON, or a score that is not a finite number
+    (the recipes write strict JSON, so a hand-edited or damaged file), is a ``ValueError``
+    naming the file."""
+    fix = f"rerun that run, or move the file out of {root}"
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not a JSON summary ({err}). Fix: {fix}") from None
+    if isinstance(data, dict):
+        for key in ("last_normalized_score", "best_normalized_score"):
+            value = data.get(key)
+            finite = isinstance(value, (int, float)) and math.isfinite(value)
+            if value is not None and not finite:
+                raise ValueError(f"{path}: {key}={value!r} is not a finite number. Fix: {fix}")
+    return data
 
 
 def _ordered(algos) -> list[str]:
@@ -402,7 +420,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     args = parser.parse_args(argv)
     out = args.out if args.out is not None else str(Path(args.root) / "report")
-    return write_report(args.root, out, reps=args.reps)
+    try:
+        return write_report(args.root, out, reps=args.reps)
+    except (FileNotFoundError, ValueError) as err:  # no results, or a damaged summary
+        parser.error(str(err))
 
 
 if __name__ == "__main__":
