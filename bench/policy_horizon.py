@@ -12,6 +12,7 @@ look like the data's. This script measures both in the real MuJoCo env:
   prediction of them, the penalty ``U`` and the next-state error on the policy's own states.
 
     python bench/policy_horizon.py RUN_DIR [--world-model FILE] [--horizons 10 30 100]
+        [--trace 0 10 20 30 50 100 200]
 
 Works for the MuJoCo locomotion tasks whose observation is ``qpos[1:]`` then ``qvel``
 (HalfCheetah, Hopper, Walker2d v5; Hopper's and Walker2d's clipped ``qvel`` is set as observed).
@@ -83,8 +84,10 @@ def from_data_states(policy, env, observations: np.ndarray, horizons: list[int])
     return out
 
 
-def model_gap_from_reset(policy, env, model) -> dict:
-    """One deterministic episode from reset: real vs the model's predicted rewards on it."""
+def model_gap_from_reset(policy, env, model, trace_steps=(0, 10, 20, 30, 50, 100, 200)) -> dict:
+    """One deterministic episode from reset: real vs the model's predicted rewards on it, and
+    at each of ``trace_steps`` (those the episode reaches) the step's real and predicted reward,
+    penalty ``U`` and next-state error."""
     obs, _ = env.reset(seed=0)
     policy.reset()
     rows = []
@@ -101,13 +104,27 @@ def model_gap_from_reset(policy, env, model) -> dict:
     elite = mean[model.elites]
     penalty = logvar.exp().sqrt().norm(dim=-1).max(0).values
     next_error = (o + elite[..., 1:].mean(0) - n).pow(2).mean(-1)
+    model_reward = elite[..., 0].mean(0)
+    trace = [
+        {
+            "step": t,
+            "real_reward": float(r[t]),
+            "model_reward": float(model_reward[t]),
+            "penalty": float(penalty[t]),
+            "next_obs_mse": float(next_error[t]),
+        }
+        for t in sorted(set(trace_steps))
+        if 0 <= t < len(rows)
+    ]
     return {
         "steps": len(rows),
         "real_return": float(r.sum()),
         "real_reward_per_step": float(r.mean()),
-        "model_reward_per_step": float(elite[..., 0].mean()),
+        "model_reward_per_step": float(model_reward.mean()),
         "penalty_mean": float(penalty.mean()),
+        "penalty_max": float(penalty.max()),
         "next_obs_mse_mean": float(next_error.mean()),
+        "trace": trace,
     }
 
 
@@ -118,6 +135,13 @@ def main() -> None:
     parser.add_argument("--horizons", type=int, nargs="+", default=[10, 30, 100])
     parser.add_argument("--starts", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--trace",
+        type=int,
+        nargs="*",
+        default=[0, 10, 20, 30, 50, 100, 200],
+        help="steps of the reset episode reported one by one",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     policy = load_policy(args.run_dir)
@@ -133,7 +157,8 @@ def main() -> None:
     }
     model_path = args.world_model or policy.spec.extra.get("world_model")
     if model_path:
-        out["from_reset"] = model_gap_from_reset(policy, env, load_world_model(model_path, dataset))
+        model = load_world_model(model_path, dataset)
+        out["from_reset"] = model_gap_from_reset(policy, env, model, args.trace)
     print(json.dumps(to_strict_json(out), indent=1))
 
 

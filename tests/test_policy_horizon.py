@@ -66,3 +66,39 @@ def test_each_horizon_equals_its_own_rollout():
     ]
     assert together == apart
     assert [row["survived_fraction"] for row in together] == [1.0, 0.0]
+
+
+class StandStillModel:
+    """An ensemble of 3 (2 elites) that predicts no change, a reward of 1 + member index and a
+    unit standard deviation in every output."""
+
+    elites = [0, 2]
+
+    def __call__(self, obs, action):
+        import torch
+
+        n, d = obs.shape
+        mean = torch.zeros(3, n, 1 + d)
+        mean[..., 0] = torch.arange(3.0)[:, None] + 1
+        return mean, torch.zeros(3, n, 1 + d)
+
+
+def test_the_reset_trace_holds_the_real_and_predicted_steps():
+    env = gym.make("HalfCheetah-v5")
+    out = policy_horizon.model_gap_from_reset(
+        ConstantPolicy(6, 0.3), env, StandStillModel(), trace_steps=(0, 7, 5000)
+    )
+    hand = gym.make("HalfCheetah-v5")
+    obs, _ = hand.reset(seed=0)
+    steps = []
+    for _ in range(8):
+        nxt, reward, *_ = hand.step(np.full(6, 0.3))
+        steps.append((reward, np.mean((nxt - obs) ** 2)))
+        obs = nxt
+    assert [row["step"] for row in out["trace"]] == [0, 7]  # 5000 is past the episode's end
+    for row, (reward, mse) in zip(out["trace"], [steps[0], steps[7]]):
+        assert row["real_reward"] == pytest.approx(reward, rel=1e-5)
+        assert row["next_obs_mse"] == pytest.approx(mse, rel=1e-4)
+        assert row["model_reward"] == pytest.approx(2.0)  # the elites' mean of 1 and 3
+        assert row["penalty"] == pytest.approx(np.sqrt(18))  # |unit std| over 1 + 17 outputs
+    assert out["steps"] == 1000 and out["penalty_max"] == pytest.approx(np.sqrt(18))
