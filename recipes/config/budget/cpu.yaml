@@ -1,6 +1,8 @@
 # A day of 2 CPU cores for the 3-task x 6-algorithm x 3-seed suite (docs/baselines.md has the
 # estimate): MAPLE/MOPO 40 epochs x 1000 steps = 40,000 updates at the paper's sizes (twice the
-# 20,000 updates at which both stand still on HalfCheetah-medium), evaluated every 5 epochs;
+# 20,000 updates at which both stand still on HalfCheetah-medium; measured since: 40,000 do not
+# leave it there, and neither did 100,000 for MOPO, so no longer run earns its cost here;
+# docs/baselines.md, Budgets), evaluated every 5 epochs;
 # the model-free baselines 50,000 updates, evaluated every 5,000 (CORL's cadence), except CQL,
 # ten times costlier per update (10 sampled actions x 3 through two 3 x 256 critics): 20,000,
 # evaluated every 2,500; 10 episodes. MAPLE-200 (m = 200, H = 20) runs MAPLE's schedule; its
