@@ -40,7 +40,7 @@ from torchrl_maple.baselines.sweep import (
     world_model_jobs,
 )
 from torchrl_maple.cli import check_benchmark, recipe
-from torchrl_maple.errors import ConfigError
+from torchrl_maple.errors import ConfigError, ResultsError
 from torchrl_maple.io import atomic_write_json
 
 log = logging.getLogger(__name__)
@@ -160,7 +160,7 @@ def plan_and_run(cfg: DictConfig) -> dict:
         try:
             report = write_report(root, root / "report")
             summary["report"] = {k: str(v) for k, v in report.items()}
-        except ValueError as err:  # a damaged summary.json: the sweep's record is kept
+        except ResultsError as err:  # a damaged summary.json: the sweep's record is kept
             summary["report_error"] = str(err)
             log.warning("no report: %s", err)
     atomic_write_json(summary, root / "benchmark.json")

@@ -7,6 +7,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "policy_horizon.py"
 spec = importlib.util.spec_from_file_location("policy_horizon", SCRIPT)
@@ -75,8 +76,6 @@ class StandStillModel:
     elites = [0, 2]
 
     def __call__(self, obs, action):
-        import torch
-
         n, d = obs.shape
         mean = torch.zeros(3, n, 1 + d)
         mean[..., 0] = torch.arange(3.0)[:, None] + 1

@@ -11,6 +11,7 @@ mistake used to raise (``ValueError``, ``FileNotFoundError``, ``KeyError``), so 
   two configs);
 * :class:`CheckpointError` -- a checkpoint or world-model file that is missing, unreadable,
   fails its checksum or does not fit;
+* :class:`ResultsError` -- a results folder or ``summary.json`` the report cannot use;
 * :class:`NonFiniteError` -- training produced NaN or inf (it names the loss and the update).
 """
 
@@ -64,6 +65,18 @@ class CheckpointNotFoundError(CheckpointError, FileNotFoundError):
     """The checkpoint or world-model file does not exist (also a ``FileNotFoundError``)."""
 
 
+class ResultsError(MapleError, ValueError):
+    """A results folder or ``summary.json`` the report cannot use: names it and the fix."""
+
+    def __init__(self, path: object, problem: str, fix: str | None = None):
+        super().__init__(f"{path}: {problem}", fix)
+        self.path, self.problem = path, problem
+
+
+class ResultsNotFoundError(ResultsError, FileNotFoundError):
+    """The results folder does not exist (also a ``FileNotFoundError``)."""
+
+
 class NonFiniteError(MapleError, ArithmeticError):
     """Training produced NaN or inf: the message names the quantity, the epoch or update, and
     the last good checkpoint when there is one."""
@@ -76,5 +89,7 @@ __all__ = [
     "DatasetError",
     "MapleError",
     "NonFiniteError",
+    "ResultsError",
+    "ResultsNotFoundError",
     "UnknownNameError",
 ]

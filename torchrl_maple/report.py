@@ -28,6 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
+from torchrl_maple.cli.errors import user_errors
+from torchrl_maple.errors import ResultsError, ResultsNotFoundError
+from torchrl_maple.validation import is_finite_number
+
 COLUMNS = ("task", "algo", "n_seeds", "last_mean", "last_std", "best_mean", "best_std", "budget")
 AGG_COLUMNS = ("algo", "iqm", "iqm_low", "iqm_high", "mean", "mean_low", "mean_high")
 ALGO_ORDER = ("maple", "maple200", "mopo", "mopo_loose", "iql", "cql", "td3bc", "bc")
@@ -140,7 +144,7 @@ def load_summaries(root: str | Path) -> list[dict]:
     """Every ``summary.json`` under ``root`` with ``task`` and ``algo`` (others are skipped)."""
     root = Path(root)
     if not root.is_dir():
-        raise FileNotFoundError(f"no results folder {root}: pass the sweep's root=DIR")
+        raise ResultsNotFoundError(root, "no such results folder", "pass the sweep's root=DIR")
     out = []
     for path in sorted(root.rglob("summary.json")):
         data = _read_summary(path, root)
@@ -152,19 +156,18 @@ def load_summaries(root: str | Path) -> list[dict]:
 
 def _read_summary(path: Path, root: Path):
     """One ``summary.json``; a file that is not JSON, or a score that is not a finite number
-    (the recipes write strict JSON, so a hand-edited or damaged file), is a ``ValueError``
-    naming the file."""
+    (the recipes write strict JSON, so a hand-edited or damaged file), is a
+    :class:`ResultsError` naming the file."""
     fix = f"rerun that run, or move the file out of {root}"
     try:
         data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: not a JSON summary ({err}). Fix: {fix}") from None
+        raise ResultsError(path, f"not a JSON summary ({err})", fix) from None
     if isinstance(data, dict):
         for key in ("last_normalized_score", "best_normalized_score"):
             value = data.get(key)
-            finite = isinstance(value, (int, float)) and math.isfinite(value)
-            if value is not None and not finite:
-                raise ValueError(f"{path}: {key}={value!r} is not a finite number. Fix: {fix}")
+            if value is not None and not is_finite_number(value):
+                raise ResultsError(path, f"{key}={value!r} is not a finite number", fix)
     return data
 
 
@@ -389,9 +392,10 @@ def write_report(root: str | Path, out: str | Path, *, reps: int = 2000) -> dict
     """Write every file of the report into ``out``; returns ``{name: path}``."""
     summaries = load_summaries(root)
     if not summaries:
-        raise ValueError(
-            f"no summary.json with 'task' and 'algo' under {root}: run the sweep "
-            "(recipes/benchmark.py root=DIR) or the recipes first"
+        raise ResultsError(
+            root,
+            "no summary.json with 'task' and 'algo' under it",
+            "run the sweep (recipes/benchmark.py root=DIR) or the recipes first",
         )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -413,6 +417,7 @@ def write_report(root: str | Path, out: str | Path, *, reps: int = 2000) -> dict
     return files
 
 
+@user_errors
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("root", help="folder searched for summary.json files")
@@ -420,10 +425,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     args = parser.parse_args(argv)
     out = args.out if args.out is not None else str(Path(args.root) / "report")
-    try:
-        return write_report(args.root, out, reps=args.reps)
-    except (FileNotFoundError, ValueError) as err:  # no results, or a damaged summary
-        parser.error(str(err))
+    return write_report(args.root, out, reps=args.reps)
 
 
 if __name__ == "__main__":

@@ -38,8 +38,10 @@ def _is_int(value) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+def is_finite_number(value) -> bool:
+    """A finite int or float (numpy's too), not a bool."""
+    numeric = (int, float, np.integer, np.floating)
+    return isinstance(value, numeric) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def positive_int(key: str, value, *, optional: bool = False, minimum: int = 1) -> None:
@@ -72,7 +74,7 @@ def number_in(
     """``value`` is a finite number in ``[low, high]`` (``(low, high]`` with ``open_low``)."""
     if optional and value is None:
         return
-    if not _is_number(value) or not math.isfinite(value):
+    if not is_finite_number(value):
         raise ConfigError(key, value, "must be a finite number", f"set {key}=<number>")
     too_low = low is not None and (value <= low if open_low else value < low)
     if too_low or (high is not None and value > high):
