@@ -84,7 +84,11 @@ def from_data_states(policy, env, observations: np.ndarray, horizons: list[int])
     return out
 
 
-def model_gap_from_reset(policy, env, model, trace_steps=(0, 10, 20, 30, 50, 100, 200)) -> dict:
+TRACE_STEPS = (0, 10, 20, 30, 50, 100, 200)
+"""Steps of the reset episode that ``--trace`` reports one by one, by default."""
+
+
+def model_gap_from_reset(policy, env, model, trace_steps=TRACE_STEPS) -> dict:
     """One deterministic episode from reset: real vs the model's predicted rewards on it, and
     at each of ``trace_steps`` (those the episode reaches) the step's real and predicted reward,
     penalty ``U`` and next-state error."""
@@ -139,7 +143,7 @@ def main() -> None:
         "--trace",
         type=int,
         nargs="*",
-        default=[0, 10, 20, 30, 50, 100, 200],
+        default=list(TRACE_STEPS),
         help="steps of the reset episode reported one by one",
     )
     args = parser.parse_args()
