@@ -28,7 +28,6 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrl_maple.cli.errors import user_errors
 from torchrl_maple.errors import ResultsError, ResultsNotFoundError
 from torchrl_maple.validation import is_finite_number
 
@@ -417,7 +416,6 @@ def write_report(root: str | Path, out: str | Path, *, reps: int = 2000) -> dict
     return files
 
 
-@user_errors
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("root", help="folder searched for summary.json files")
@@ -425,7 +423,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     args = parser.parse_args(argv)
     out = args.out if args.out is not None else str(Path(args.root) / "report")
-    return write_report(args.root, out, reps=args.reps)
+    try:
+        return write_report(args.root, out, reps=args.reps)
+    except ResultsError as err:  # one line, exit status 2 (the library keeps hydra's cli out)
+        parser.error(str(err))
 
 
 if __name__ == "__main__":
