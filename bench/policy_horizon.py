@@ -8,11 +8,18 @@ look like the data's. This script measures both in the real MuJoCo env:
 
 - from ``--starts`` offline states (the env set to the state of each observation, root x = 0),
   the mean real reward per step over each horizon in ``--horizons``, beside the data's;
+- the same from the same states in the world model (its elites' mean, the task's termination
+  rule): does the model foresee what the real env does?
 - from the reset state, one episode's real rewards against the world model's elite-mean
-  prediction of them, the penalty ``U`` and the next-state error on the policy's own states.
+  prediction of them, the penalty ``U`` and the next-state error on the policy's own states;
+- one step from ``--one-step`` offline states, with the policy's action and with the data's:
+  the real reward against the model's, and whether ``lambda * U`` covers the model's reward
+  error there. That is MOPO's condition (Yu et al. 2020, Sec. 4.2: an admissible error
+  estimator) for the penalized model return to be a lower bound of the real one, which MAPLE's
+  penalty (paper Eq. 6) inherits.
 
     python bench/policy_horizon.py RUN_DIR [--world-model FILE] [--horizons 10 30 100]
-        [--trace 0 10 20 30 50 100 200]
+        [--trace 0 10 20 30 50 100 200] [--one-step 1000]
 
 Works for the MuJoCo locomotion tasks whose observation is ``qpos[1:]`` then ``qvel``
 (HalfCheetah, Hopper, Walker2d v5; Hopper's and Walker2d's clipped ``qvel`` is set as observed).
@@ -31,6 +38,7 @@ import torch
 
 from torchrl_maple import load_policy
 from torchrl_maple.data import read_d4rl
+from torchrl_maple.envs.termination import get_termination
 from torchrl_maple.io import to_strict_json
 from torchrl_maple.trainers.world_model_io import load_world_model
 
@@ -67,11 +75,17 @@ def from_data_states(policy, env, observations: np.ndarray, horizons: list[int])
             if terminated:
                 lengths[i] = t + 1
                 break
+    return horizon_stats(rewards, lengths, horizons)
+
+
+def horizon_stats(rewards: np.ndarray, lengths: np.ndarray, horizons: list[int]) -> list[dict]:
+    """Per horizon: the mean (min, max) reward per step over the first ``min(length, horizon)``
+    steps of each rollout (``rewards [starts, steps]``), and the fraction that lasted it."""
     totals = np.cumsum(rewards, axis=1)
     out = []
     for horizon in horizons:
         steps = np.minimum(lengths, horizon)
-        per_step = totals[np.arange(len(observations)), steps - 1] / steps
+        per_step = totals[np.arange(len(rewards)), steps - 1] / steps
         out.append(
             {
                 "horizon": horizon,
@@ -81,6 +95,41 @@ def from_data_states(policy, env, observations: np.ndarray, horizons: list[int])
                 "survived_fraction": float((steps == horizon).mean()),
             }
         )
+    return out
+
+
+def model_from_data_states(
+    policy, model, termination, observations: np.ndarray, horizons: list[int]
+) -> list[dict]:
+    """:func:`from_data_states` in the world model instead of the real env: the same policy
+    from the same offline observations, each step the elites' mean prediction (the nominal
+    model, no sampling), stopped by the task's termination rule. Beside the real numbers it
+    says whether the model foresees the policy losing the data's behaviour. Each horizon also
+    has ``penalty_per_step``, the mean penalty ``U`` over the same steps (the policy is trained
+    on ``reward - lambda * U``)."""
+    longest = max(horizons)
+    rewards = np.zeros((len(observations), longest))
+    penalties = np.zeros((len(observations), longest))
+    lengths = np.full(len(observations), longest)
+    for i, start in enumerate(observations):
+        obs = torch.as_tensor(start, dtype=torch.float32)[None]
+        policy.reset()
+        for t in range(longest):
+            action = torch.as_tensor(policy.act(obs[0].numpy()), dtype=torch.float32)[None]
+            with torch.no_grad():
+                mean, logvar = model(obs, action)
+            elite = mean[model.elites].mean(0)
+            next_obs = obs + elite[:, 1:]
+            rewards[i, t] = float(elite[0, 0])
+            penalties[i, t] = float(logvar.exp().sqrt().norm(dim=-1).max())
+            done = bool(termination(obs, action, next_obs)[0, 0])
+            obs = next_obs
+            if done:
+                lengths[i] = t + 1
+                break
+    out = horizon_stats(rewards, lengths, horizons)
+    for row, penalty in zip(out, horizon_stats(penalties, lengths, horizons)):
+        row["penalty_per_step"] = penalty["reward_per_step"]
     return out
 
 
@@ -132,6 +181,60 @@ def model_gap_from_reset(policy, env, model, trace_steps=TRACE_STEPS) -> dict:
     }
 
 
+def one_step_gap(policy, env, model, observations, data_actions, penalty_coef: float) -> dict:
+    """One real step and one model step from each offline observation, with the policy's
+    (deterministic, fresh recurrent state) action and with the data's action.
+
+    For each: the mean real reward, the model's elite-mean reward, their mean difference
+    (model minus real: > 0 is optimism the policy can exploit), the mean absolute reward error,
+    the mean penalty ``U`` (max over members of the std's norm, as :func:`model_gap_from_reset`),
+    the mean penalized model reward ``r_hat - lambda * U``, the fraction of states where
+    ``lambda * U >= |r_hat - r|`` (the penalty covers the error) and the next-state error."""
+    out = {"starts": len(observations), "penalty_coef": float(penalty_coef)}
+    for name, choose in (
+        ("policy_action", None),
+        ("data_action", data_actions),
+    ):
+        rows = []
+        for i, start in enumerate(observations):
+            obs = set_state_from_observation(env, start)
+            if choose is None:
+                policy.reset()
+                action = policy.act(obs)
+            else:
+                action = choose[i]
+            next_obs, reward, *_ = env.step(action)
+            rows.append((obs, action, reward, next_obs))
+        o, a, r, n = (torch.as_tensor(np.array(x), dtype=torch.float32) for x in zip(*rows))
+        with torch.no_grad():
+            mean, logvar = model(o, a)
+        elite = mean[model.elites]
+        penalty = logvar.exp().sqrt().norm(dim=-1).max(0).values
+        model_reward = elite[..., 0].mean(0)
+        error = model_reward - r
+        out[name] = {
+            "real_reward": float(r.mean()),
+            "model_reward": float(model_reward.mean()),
+            "model_minus_real": float(error.mean()),
+            "abs_reward_error": float(error.abs().mean()),
+            "penalty": float(penalty.mean()),
+            "penalized_model_reward": float((model_reward - penalty_coef * penalty).mean()),
+            "penalty_covers_error_fraction": float(
+                (penalty_coef * penalty >= error.abs()).float().mean()
+            ),
+            "next_obs_mse": float((o + elite[..., 1:].mean(0) - n).pow(2).mean()),
+        }
+    return out
+
+
+def run_penalty_coef(run_dir: Path) -> float | None:
+    """``lambda`` of a finished MAPLE/MOPO run, from its ``summary.json`` (None if absent)."""
+    summary = Path(run_dir) / "summary.json"
+    if not summary.is_file():
+        return None
+    return json.loads(summary.read_text()).get("penalty_coef")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir")
@@ -146,9 +249,24 @@ def main() -> None:
         default=list(TRACE_STEPS),
         help="steps of the reset episode reported one by one",
     )
+    parser.add_argument(
+        "--one-step", type=int, default=1000, help="offline states of the one-step gap (0: off)"
+    )
+    parser.add_argument(
+        "--penalty-coef", type=float, default=None, help="lambda; default: the run's summary.json"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     policy = load_policy(args.run_dir)
+    model_path = args.world_model or policy.spec.extra.get("world_model")
+    penalty_coef = args.penalty_coef
+    if penalty_coef is None:
+        penalty_coef = run_penalty_coef(args.run_dir)
+    if model_path and args.one_step > 0 and penalty_coef is None:
+        parser.error(
+            f"{args.run_dir} has no summary.json with penalty_coef: pass --penalty-coef LAMBDA "
+            "(or --one-step 0)"
+        )
     dataset = read_d4rl(policy.spec.extra["dataset"], env_id=policy.spec.env_id)
     env = gym.make(policy.spec.env_id)
     generator = torch.Generator().manual_seed(args.seed)
@@ -159,10 +277,22 @@ def main() -> None:
         "data_reward_per_step": float(dataset.data["next", "reward"].mean()),
         "from_data_states": from_data_states(policy, env, observations, args.horizons),
     }
-    model_path = args.world_model or policy.spec.extra.get("world_model")
     if model_path:
         model = load_world_model(model_path, dataset)
+        out["model_from_data_states"] = model_from_data_states(
+            policy, model, get_termination(policy.spec.env_id), observations, args.horizons
+        )
         out["from_reset"] = model_gap_from_reset(policy, env, model, args.trace)
+        if args.one_step > 0:
+            picks = torch.randint(len(dataset), (args.one_step,), generator=generator)
+            out["one_step_from_data_states"] = one_step_gap(
+                policy,
+                env,
+                model,
+                dataset.data["observation"][picks].double().numpy(),
+                dataset.data["action"][picks].double().numpy(),
+                penalty_coef,
+            )
     print(json.dumps(to_strict_json(out), indent=1))
 
 

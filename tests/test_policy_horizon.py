@@ -101,3 +101,61 @@ def test_the_reset_trace_holds_the_real_and_predicted_steps():
         assert row["model_reward"] == pytest.approx(2.0)  # the elites' mean of 1 and 3
         assert row["penalty"] == pytest.approx(np.sqrt(18))  # |unit std| over 1 + 17 outputs
     assert out["steps"] == 1000 and out["penalty_max"] == pytest.approx(np.sqrt(18))
+
+
+def test_the_model_rollout_from_data_states_follows_the_elites_mean():
+    """The stand-in predicts no change and a reward of 2 (its elites' mean): every horizon earns
+    2 per step with a penalty of |unit std| = sqrt(18); a rule that ends every step ends each
+    rollout after its first step."""
+    env = gym.make("HalfCheetah-v5")
+    starts = np.stack([env.reset(seed=s)[0] for s in range(2)])
+    never = policy_horizon.get_termination("none")
+    rows = policy_horizon.model_from_data_states(
+        ConstantPolicy(6), StandStillModel(), never, starts, [3, 8]
+    )
+    for row in rows:
+        assert row["reward_per_step"] == pytest.approx(2.0)
+        assert row["penalty_per_step"] == pytest.approx(np.sqrt(18))
+        assert row["survived_fraction"] == 1.0
+
+    def always(obs, act, next_obs):
+        return torch.ones(next_obs.shape[0], 1, dtype=torch.bool)
+
+    ended = policy_horizon.model_from_data_states(
+        ConstantPolicy(6), StandStillModel(), always, starts, [3]
+    )
+    assert ended[0]["survived_fraction"] == 0.0 and ended[0]["reward_per_step"] == 2.0
+
+
+def test_the_one_step_gap_matches_a_hand_step():
+    """One real step per start with the policy's and with the data's action, against the
+    stand-in's reward of 2 and penalty sqrt(18): the gap, its coverage by lambda * U and the
+    next-state error are those of a hand step."""
+    env = gym.make("HalfCheetah-v5")
+    starts = np.stack([env.reset(seed=s)[0] for s in range(3)])
+    data_actions = np.full((3, 6), -0.4)
+    out = policy_horizon.one_step_gap(
+        ConstantPolicy(6, 0.2), env, StandStillModel(), starts, data_actions, penalty_coef=0.1
+    )
+    hand = gym.make("HalfCheetah-v5")
+    for name, action in (("policy_action", 0.2), ("data_action", -0.4)):
+        real, mse = [], []
+        for start in starts:
+            obs = policy_horizon.set_state_from_observation(hand, start)
+            nxt, reward, *_ = hand.step(np.full(6, action))
+            real.append(reward)
+            mse.append(np.mean((nxt - obs) ** 2))
+        row = out[name]
+        assert row["real_reward"] == pytest.approx(np.mean(real), rel=1e-5)
+        assert row["model_minus_real"] == pytest.approx(2.0 - np.mean(real), rel=1e-4)
+        covered = np.mean(0.1 * np.sqrt(18) >= np.abs(2.0 - np.array(real)))
+        assert row["penalty_covers_error_fraction"] == pytest.approx(covered)
+        assert row["penalized_model_reward"] == pytest.approx(2.0 - 0.1 * np.sqrt(18), rel=1e-5)
+        assert row["next_obs_mse"] == pytest.approx(np.mean(mse), rel=1e-4)
+    assert out["starts"] == 3 and out["penalty_coef"] == 0.1
+    # |2 - r| is about 2 here: 0.1 * sqrt(18) does not cover it, 1.0 * sqrt(18) does
+    assert out["policy_action"]["penalty_covers_error_fraction"] == 0.0
+    wide = policy_horizon.one_step_gap(
+        ConstantPolicy(6, 0.2), env, StandStillModel(), starts, data_actions, penalty_coef=1.0
+    )
+    assert wide["policy_action"]["penalty_covers_error_fraction"] == 1.0
