@@ -68,6 +68,10 @@ def test_smoke_run_writes_summary(halfcheetah_5k, tmp_path, algo, horizon, coef)
     assert (clamped in log) == (algo == "maple"), log[-2000:]
     clipped = f"{algo}: imagined rewards clipped to [{r.min() - 10.0:.2f}, {r.max():.2f}]"
     assert (clipped in log) == (algo == "maple"), log[-2000:]
+    # the start-up check of the penalty on the data's own transitions (random data: r < 0, so
+    # the penalty is not what makes an early end pay, and there is no warning)
+    assert f"{algo}: the data's own transitions earn r - lambda*U = " in log, log[-2000:]
+    assert "worth less than ending an episode" not in log
 
 
 def test_cfg_job_shows_the_run(halfcheetah_5k, tmp_path):

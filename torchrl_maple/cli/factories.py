@@ -16,6 +16,8 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_maple.cli.tasks import task_env_id
 from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl, resolve_gym_id
 from torchrl_maple.envs import env_action_bounds, make_model_env
+from torchrl_maple.envs.penalty_check import data_penalty_check
+from torchrl_maple.envs.penalty_check import describe as describe_penalty_check
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.evaluation import gym_env_factory
 from torchrl_maple.objectives import (
@@ -253,6 +255,10 @@ def make_trainer(
         cfg.get("device", "cpu"),
         precision,
     )
+    info, warning = describe_penalty_check(data_penalty_check(env, dataset), algo.name, env_id)
+    log.info(info)
+    if warning:
+        log.warning(warning)
     hooks = [
         HiddenStateRefresh(tcfg.refresh_every),
         Evaluation(

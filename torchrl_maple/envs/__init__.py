@@ -6,6 +6,9 @@ from torchrl_maple.envs.model_env import EnsembleModelEnv as EnsembleModelEnv
 from torchrl_maple.envs.model_env import add_valid_mask as add_valid_mask
 from torchrl_maple.envs.model_env import default_clip_bounds as default_clip_bounds
 from torchrl_maple.envs.model_env import imagine as imagine
+from torchrl_maple.envs.penalty_check import PenalizedDataReward as PenalizedDataReward
+from torchrl_maple.envs.penalty_check import data_penalty_check as data_penalty_check
+from torchrl_maple.envs.penalty_check import penalized_data_reward as penalized_data_reward
 from torchrl_maple.envs.perturb import PerturbationError as PerturbationError
 from torchrl_maple.envs.perturb import PerturbedGymEnv as PerturbedGymEnv
 from torchrl_maple.envs.perturb import make_perturbed_env as make_perturbed_env
