@@ -14,9 +14,9 @@ look like the data's. This script measures both in the real MuJoCo env:
   prediction of them, the penalty ``U`` and the next-state error on the policy's own states;
 - one step from ``--one-step`` offline states, with the policy's action and with the data's:
   the real reward against the model's, and whether ``lambda * U`` covers the model's reward
-  error there. That is MOPO's condition (Yu et al. 2020, Sec. 4.2: an admissible error
+  error there. That is MOPO's condition (Yu et al. 2020, Sec. 4: an admissible error
   estimator) for the penalized model return to be a lower bound of the real one, which MAPLE's
-  penalty (paper Eq. 6) inherits.
+  penalty (paper Alg. 1) inherits.
 
     python bench/policy_horizon.py RUN_DIR [--world-model FILE] [--horizons 10 30 100]
         [--trace 0 10 20 30 50 100 200] [--one-step 1000]

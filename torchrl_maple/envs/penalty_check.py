@@ -1,12 +1,12 @@
 """Is acting like the data worth more than ending the episode? A start-up check of the penalty.
 
 MAPLE and MOPO train their policy on the penalized reward ``r - lambda * clip(U)`` of the model
-env (MAPLE Eq. 6, MOPO Sec. 4.2), and a state after a termination is worth 0. When the data's own
-transitions earn a negative penalized reward on average, ending an episode early is worth more
-to that objective than acting like the data: a policy that falls on purpose is optimal for it.
-Measured here on a Walker2d-v5 medium dataset, MOPO's walker2d setting (lambda = 5, with
-``U`` ~2.3 on the data) makes walking like the data worth -7.8 a step, and its policy falls
-within 10 steps from most starts (docs/results/policy_horizon/README.md).
+env (MAPLE Alg. 1 and Sec. 4.3, MOPO Sec. 4), and a state after a termination is worth 0. When
+the data's own transitions earn a negative penalized reward on average, ending an episode early
+is worth more to that objective than acting like the data: a policy that falls on purpose is
+optimal for it. Measured here on a Walker2d-v5 medium dataset: MOPO's walker2d setting
+(lambda = 5, with ``U`` ~2.5 on the data) makes walking like the data worth -9 a step, and its
+policy falls within 10 steps from most starts (docs/results/policy_horizon/README.md).
 
 :func:`data_penalty_check` measures that mean on a sample of the data with the env's own
 penalty (its members, clip and reward bounds); the recipes log it and warn when the penalty
