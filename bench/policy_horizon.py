@@ -59,6 +59,14 @@ def set_state_from_observation(env, observation: np.ndarray) -> np.ndarray:
     return env.unwrapped._get_obs()
 
 
+def predict(model, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The elites' mean prediction ``[N, 1 + do]`` (reward, then ``s' - s``) and the penalty
+    ``U [N]``: the max over all members of the norm of the predicted std (MOPO's, MAPLE's)."""
+    with torch.no_grad():
+        mean, logvar = model(obs, action)
+    return mean[model.elites].mean(0), logvar.exp().sqrt().norm(dim=-1).max(0).values
+
+
 def from_data_states(policy, env, observations: np.ndarray, horizons: list[int]) -> list[dict]:
     """Mean real reward per step over each of ``horizons`` steps from each offline observation.
 
@@ -116,12 +124,10 @@ def model_from_data_states(
         policy.reset()
         for t in range(longest):
             action = torch.as_tensor(policy.act(obs[0].numpy()), dtype=torch.float32)[None]
-            with torch.no_grad():
-                mean, logvar = model(obs, action)
-            elite = mean[model.elites].mean(0)
+            elite, penalty = predict(model, obs, action)
             next_obs = obs + elite[:, 1:]
             rewards[i, t] = float(elite[0, 0])
-            penalties[i, t] = float(logvar.exp().sqrt().norm(dim=-1).max())
+            penalties[i, t] = float(penalty[0])
             done = bool(termination(obs, action, next_obs)[0, 0])
             obs = next_obs
             if done:
@@ -152,12 +158,9 @@ def model_gap_from_reset(policy, env, model, trace_steps=TRACE_STEPS) -> dict:
         if terminated or truncated:
             break
     o, a, r, n = (torch.as_tensor(np.array(x), dtype=torch.float32) for x in zip(*rows))
-    with torch.no_grad():
-        mean, logvar = model(o, a)
-    elite = mean[model.elites]
-    penalty = logvar.exp().sqrt().norm(dim=-1).max(0).values
-    next_error = (o + elite[..., 1:].mean(0) - n).pow(2).mean(-1)
-    model_reward = elite[..., 0].mean(0)
+    elite, penalty = predict(model, o, a)
+    next_error = (o + elite[:, 1:] - n).pow(2).mean(-1)
+    model_reward = elite[:, 0]
     trace = [
         {
             "step": t,
@@ -206,11 +209,8 @@ def one_step_gap(policy, env, model, observations, data_actions, penalty_coef: f
             next_obs, reward, *_ = env.step(action)
             rows.append((obs, action, reward, next_obs))
         o, a, r, n = (torch.as_tensor(np.array(x), dtype=torch.float32) for x in zip(*rows))
-        with torch.no_grad():
-            mean, logvar = model(o, a)
-        elite = mean[model.elites]
-        penalty = logvar.exp().sqrt().norm(dim=-1).max(0).values
-        model_reward = elite[..., 0].mean(0)
+        elite, penalty = predict(model, o, a)
+        model_reward = elite[:, 0]
         error = model_reward - r
         out[name] = {
             "real_reward": float(r.mean()),
@@ -222,7 +222,7 @@ def one_step_gap(policy, env, model, observations, data_actions, penalty_coef: f
             "penalty_covers_error_fraction": float(
                 (penalty_coef * penalty >= error.abs()).float().mean()
             ),
-            "next_obs_mse": float((o + elite[..., 1:].mean(0) - n).pow(2).mean()),
+            "next_obs_mse": float((o + elite[:, 1:] - n).pow(2).mean()),
         }
     return out
 
