@@ -282,6 +282,23 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         """The penalty ``clip(U, 0, penalty_clip)`` from ``U = max_i ||std_i||`` ``[N, 1]``."""
         return std_norm.clamp(min=0.0, max=self.penalty_clip)
 
+    @property
+    def penalty_members(self) -> torch.Tensor | None:
+        """The members ``U`` maxes over: the elites (``penalty_over="elites"``), else None (all)."""
+        return self.model.elites.to(self.device) if self.penalty_over == "elites" else None
+
+    def penalize(
+        self, reward: torch.Tensor, std_norm: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(clip(U), r - lambda * clip(U))`` ``[N, 1]`` each, the penalized reward clamped to
+        ``reward_bounds`` where the env has them (the step's reward; also
+        :func:`~torchrl_maple.envs.penalty_check.penalized_data_reward`'s)."""
+        penalty = self.uncertainty(std_norm)
+        penalized = reward - self.penalty_coef * penalty
+        if self.reward_bounds is not None:
+            penalized = penalized.clamp(*self.reward_bounds)
+        return penalty, penalized
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         batch = tensordict.batch_size
         do, da = self.model.obs_dim, self.model.act_dim
@@ -290,26 +307,22 @@ class EnsembleModelEnv(ModelBasedEnvBase):
         member = tensordict[K.MODEL_INDEX].reshape(-1)
         if self.member_choice == "step":
             member = self._draw_members(member.shape)
-        elites = self.model.elites.to(self.device) if self.penalty_over == "elites" else None
         with torch.autocast(obs.device.type, enabled=False):
             reward, delta, std_norm = self.model.sample_step(
                 obs,
                 act,
                 member,
-                penalty_members=elites,
+                penalty_members=self.penalty_members,
                 chunk_size=self.chunk_size,
                 generator=self.generator,
                 precision=self.precision,  # its own casts; autocast off
             )
         next_obs = obs + delta
-        penalty = self.uncertainty(std_norm)
+        penalty, penalized = self.penalize(reward, std_norm)
         terminated = self.termination_fn(obs, act, next_obs).reshape(-1, 1).to(torch.bool)
         out_of_bounds = ~((next_obs >= self.obs_low) & (next_obs <= self.obs_high)).all(-1, True)
         terminated = terminated | out_of_bounds
         next_obs = torch.nan_to_num(next_obs).clamp_(self.obs_low, self.obs_high)
-        penalized = reward - self.penalty_coef * penalty
-        if self.reward_bounds is not None:
-            penalized = penalized.clamp(*self.reward_bounds)
         out = TensorDict(
             {
                 K.OBSERVATION: next_obs,

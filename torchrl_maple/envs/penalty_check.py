@@ -59,19 +59,16 @@ def penalized_data_reward(
             f"penalized_data_reward needs as many observations, actions and rewards, at least "
             f"one (got {len(obs)}, {len(act)}, {len(real)})"
         )
-    elites = env.model.elites.to(device) if env.penalty_over == "elites" else None
-    member = torch.full((len(obs),), int(elites[0]) if elites is not None else 0, device=device)
+    members = env.penalty_members
+    member = torch.full((len(obs),), int(members[0]) if members is not None else 0, device=device)
     with torch.no_grad():
         _, _, std_norm = env.model.sample_step(
-            obs, act, member, penalty_members=elites, precision=env.precision
+            obs, act, member, penalty_members=members, precision=env.precision
         )
-    penalty = env.penalty_coef * env.uncertainty(std_norm)
-    penalized = real - penalty
-    if env.reward_bounds is not None:
-        penalized = penalized.clamp(*env.reward_bounds)
+    penalty, penalized = env.penalize(real, std_norm)
     return PenalizedDataReward(
         reward=float(real.mean()),
-        penalty=float(penalty.mean()),
+        penalty=float(env.penalty_coef * penalty.mean()),
         penalized=float(penalized.mean()),
         rows=len(obs),
         penalty_coef=env.penalty_coef,
