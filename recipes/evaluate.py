@@ -3,12 +3,14 @@
     python recipes/evaluate.py run_dir=DIR [env_id=...] [perturb=gravity:0.5] [episodes=10] [seed=0]
     python recipes/evaluate.py run_dir=DIR perturb=[mass:1.5,friction:0.5]
     python recipes/evaluate.py suite=table5 runs=[DIR1,DIR2] [out=outputs/table5]
+    python recipes/evaluate.py suite=table5 runs=[DIR3] merge=OLD/table5.json out=OLD
 
 One evaluation writes ``DIR/eval/<name>.json`` (``return``, ``return_std``,
 ``normalized_score``, ``episodes``, ``perturb``, ``env_id``, per-episode returns). The Table 5
 suite evaluates every run on its env family's cases (Walker2d density, HalfCheetah gravity,
 Hopper friction, x0.5 and x1.5) and writes ``table5.md`` (ours beside the paper's numbers) and
-``table5.json`` into ``out``.
+``table5.json`` into ``out``; with ``merge=``, the rows of an earlier ``table5.json`` are kept
+for the runs not given again (their run directories need not exist any more).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.cli import check_evaluate, check_policy_env, load_run, recipe
 from torchrl_maple.deploy.evaluate import evaluate_deployed
-from torchrl_maple.deploy.table5 import run_table5, table5_markdown
+from torchrl_maple.deploy.table5 import merge_rows, read_table5, run_table5, table5_markdown
 from torchrl_maple.envs.perturb import parse_perturbation, perturbation_name
 from torchrl_maple.io import atomic_write_json
 
@@ -72,6 +74,8 @@ def evaluate_suite(cfg: DictConfig) -> dict:
         max_steps=cfg.max_steps,
         progress=bool(cfg.progress),
     )
+    if cfg.merge:  # checked by check_evaluate: a table5.json with the same episodes
+        rows = merge_rows(read_table5(cfg.merge)["rows"], rows)
     out = Path(cfg.out)
     table = table5_markdown(rows)
     out.mkdir(parents=True, exist_ok=True)

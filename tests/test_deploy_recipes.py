@@ -13,7 +13,14 @@ import pytest
 
 from torchrl_maple import load_policy
 from torchrl_maple.deploy.evaluate import evaluate_deployed
-from torchrl_maple.deploy.table5 import PAPER_TABLE5, cases_for, table5_markdown
+from torchrl_maple.deploy.table5 import (
+    PAPER_TABLE5,
+    cases_for,
+    merge_rows,
+    read_table5,
+    table5_markdown,
+)
+from torchrl_maple.errors import ResultsError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -96,6 +103,62 @@ def test_table5_suite(smoke_run, tmp_path):
     assert "| **average** | six cases | - | 47.8 | 17.4 |" in table
     assert len(cases_for("Walker2d-v5")) == 2 and cases_for("Pendulum-v1") == []
     assert len(PAPER_TABLE5) == 6
+
+
+def _row(run_dir, family, field, factor, label, score, episodes=1):
+    return dict(
+        run_dir=str(run_dir),
+        algo=label.lower(),
+        label=label,
+        dataset="d",
+        epoch=1,
+        family=family,
+        field=field,
+        factor=factor,
+        normalized_score=score,
+        episodes=episodes,
+    )
+
+
+def test_table5_suite_merges_an_earlier_table(smoke_run, tmp_path):
+    """merge=: the rows of runs that are gone stay; a run evaluated again replaces its rows."""
+    gone = [_row("/gone/walker2d/cql", "walker2d", "mass", 0.5, "CQL", 12.3)]
+    stale = [_row(smoke_run, "halfcheetah", "gravity", 0.5, "MAPLE-20", 99.9)]
+    old = tmp_path / "old" / "table5.json"
+    old.parent.mkdir()
+    old.write_text(json.dumps({"rows": gone + stale, "episodes": 1}))
+    _recipe(
+        "evaluate.py",
+        "suite=table5",
+        f"runs=[{smoke_run}]",
+        "episodes=1",
+        "max_steps=50",
+        f"merge={old}",
+        f"out={tmp_path / 'new'}",
+        "progress=false",
+    )
+    rows = json.loads((tmp_path / "new" / "table5.json").read_text())["rows"]
+    assert rows[0] == gone[0] and len(rows) == 4  # the gone run's row, then the 3 new ones
+    assert all(r["normalized_score"] != 99.9 for r in rows)  # the stale row was replaced
+    table = (tmp_path / "new" / "table5.md").read_text()
+    assert "| Walker2d-medium | density x 50% | 12.3 | - |" in table
+    assert "/gone/walker2d/cql" in table
+
+
+def test_merge_rows_matches_resolved_run_dirs(tmp_path):
+    kept = [_row(tmp_path / "a", "hopper", None, None, "BC", 1.0)]
+    kept.append(_row(tmp_path / "b", "hopper", None, None, "BC", 2.0))
+    new = [_row(f"{tmp_path}/x/../a", "hopper", None, None, "BC", 3.0)]
+    assert [r["normalized_score"] for r in merge_rows(kept, new)] == [2.0, 3.0]
+
+
+def test_read_table5_rejects_a_non_finite_score(tmp_path):
+    path = tmp_path / "table5.json"
+    path.write_text('{"rows": [' + json.dumps(_row("r", "hopper", None, None, "BC", 1.0)) + "]}")
+    assert len(read_table5(path)["rows"]) == 1
+    path.write_text(path.read_text().replace("1.0", "NaN"))
+    with pytest.raises(ResultsError, match=r"rows\[0\] has normalized_score=nan"):
+        read_table5(path)
 
 
 def test_table5_markdown_averages_complete_columns():

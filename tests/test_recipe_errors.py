@@ -20,6 +20,7 @@ from omegaconf import OmegaConf
 
 ROOT = Path(__file__).resolve().parents[1]
 D = "dataset.path={data}"
+T5 = ["suite=table5", "runs=[{maple}]"]
 
 # (id, recipe, args, the text the error line must start with after "error: ")
 CASES = [
@@ -126,6 +127,10 @@ CASES = [
     ("eval-env", "evaluate", ["run_dir={run}", "env_id=NoSuch-v0"], "env_id='NoSuch-v0'"),
     ("eval-suite", "evaluate", ["suite=bogus"], "suite='bogus'"),
     ("eval-suite-no-runs", "evaluate", ["suite=table5"], "runs=[]"),
+    ("eval-merge-missing", "evaluate", [*T5, "merge={missing}"], "{missing}: no such file"),
+    ("eval-merge-not-json", "evaluate", [*T5, "merge={bad}"], "{bad}: not a JSON file"),
+    ("eval-merge-rows", "evaluate", [*T5, "merge={table_bad}"], "{table_bad}: rows[0] lacks"),
+    ("eval-merge-episodes", "evaluate", [*T5, "merge={table}", "episodes=3"], "episodes=3"),
     ("eval-env-size", "evaluate", ["run_dir={maple}", "env_id=Hopper-v5"], "env_id='Hopper-v5'"),
     ("eval-env-discrete", "evaluate", ["run_dir={maple}", "env_id=CartPole-v1"], "env_id="),
     ("eval-world-model", "evaluate", ["run_dir={maple}/world_model.pt"], "run_dir="),
@@ -232,11 +237,17 @@ def results(tmp_path_factory, maple_run):
         "empty": tmp / "empty_run",
         "run": tmp / "run",
         "maple": maple_run,
+        "table": tmp / "table5.json",
+        "table_bad": tmp / "table5_bad.json",
     }
     collect_dataset("HalfCheetah-v5", 200, seed=0, path=paths["data"], progress=False)
     collect_dataset("Hopper-v5", 200, seed=0, path=paths["hopper"], progress=False)
     paths["bad"].write_text("not an HDF5 file\n")
     paths["empty"].mkdir()
+    row = dict(run_dir="gone", algo="cql", label="CQL", family="hopper", field=None, factor=None)
+    row.update(normalized_score=1.0, episodes=10)
+    paths["table"].write_text(json.dumps({"rows": [row]}))
+    paths["table_bad"].write_text(json.dumps({"rows": [{"run_dir": "gone"}]}))
     (paths["run"] / "checkpoints").mkdir(parents=True)
     (paths["run"] / "checkpoints" / "checkpoint.pt").write_text("a checkpoint is read last\n")
     fill = {k: str(v) for k, v in paths.items()}

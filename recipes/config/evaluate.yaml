@@ -17,6 +17,7 @@ suite: null           # table5: the paper's six changed-dynamics cases for every
 runs: []              # run directories for suite=table5
 original: true        # suite: also evaluate each run in its original env
 out: outputs/table5   # suite: where table5.md and table5.json go
+merge: null           # suite: an earlier table5.json; its rows stay for the runs not in runs
 threads: 1
 progress: true
 hydra:

@@ -157,8 +157,29 @@ def check_evaluate(cfg: DictConfig) -> None:
         name_list("runs", runs, example="runs=[DIR1,DIR2]")
         for i, run in enumerate(runs):
             _run_dir(f"runs[{i}]", run, checkpoint=True)
+        _merged_table("merge", plain.get("merge"), plain.get("episodes"))
     else:
         _run_dir("run_dir", plain.get("run_dir"), checkpoint=True)
+
+
+def _merged_table(key: str, value, episodes) -> None:
+    """``merge=``: none, or a ``table5.json`` of the suite whose evaluations had ``episodes``."""
+    from torchrl_maple.deploy.table5 import read_table5
+
+    if value is None:
+        return
+    if not isinstance(value, str) or not value:
+        raise ConfigError(key, value, "must be the path of a table5.json", f"{key}=DIR/table5.json")
+    table = read_table5(value)  # ResultsError: missing, not JSON, rows without their keys
+    kept = {row["episodes"] for row in table["rows"]}
+    if kept - {episodes}:
+        raise ConfigError(
+            "episodes",
+            episodes,
+            f"the table in {key}={value!r} was evaluated with episodes={sorted(kept)}: one table "
+            "would mix two evaluation sizes",
+            f"pass episodes={min(kept)}, or leave out {key}= and evaluate every run again",
+        )
 
 
 def check_perturbation(key: str, value) -> None:

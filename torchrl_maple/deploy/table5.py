@@ -6,18 +6,24 @@ x0.5 / x1.5, Hopper with friction x0.5 / x1.5. :func:`run_table5` evaluates a se
 directories on the cases of their env family (and the original env), :func:`table5_markdown`
 writes a table with the paper's numbers beside ours; the paper's were obtained on D4RL's
 datasets (``-v2``), ours on whatever dataset each run was trained on, so the table says so.
+:func:`read_table5` and :func:`merge_rows` add runs to a table written before, whose runs need
+not exist any more (a sweep's root may be gone; its ``table5.json`` is the record).
 """
 
 from __future__ import annotations
 
+import json
+import math
 import statistics
 from collections import defaultdict
+from pathlib import Path
 
 from tqdm.auto import tqdm
 
 from torchrl_maple.data import env_family
 from torchrl_maple.deploy.evaluate import evaluate_deployed
 from torchrl_maple.deploy.policy import load_policy
+from torchrl_maple.errors import ResultsError, ResultsNotFoundError
 
 TABLE5_CASES: list[tuple[str, str, float]] = [
     ("walker2d", "mass", 0.5),
@@ -98,6 +104,46 @@ def run_table5(
             )
         )
     return rows
+
+
+ROW_KEYS = ("run_dir", "algo", "label", "family", "field", "factor", "normalized_score", "episodes")
+"""The keys :func:`table5_markdown` reads from every row of :func:`run_table5`."""
+
+
+def read_table5(path) -> dict:
+    """A ``table5.json`` the suite wrote (``{"rows": [...], "episodes": N}``), checked row by row.
+
+    Raises :class:`ResultsError` (naming the file, the row and the fix) for a file that is
+    missing, is not JSON or holds rows without the keys of :data:`ROW_KEYS`.
+    """
+    path = Path(path)
+    fix = "pass merge=DIR/table5.json, a file written by recipes/evaluate.py suite=table5"
+    if not path.is_file():
+        raise ResultsNotFoundError(path, "no such file", fix)
+    try:
+        table = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ResultsError(path, f"not a JSON file ({err})", fix) from None
+    rows = table.get("rows") if isinstance(table, dict) else None
+    if not isinstance(rows, list):
+        raise ResultsError(path, "has no list 'rows'", fix)
+    for i, row in enumerate(rows):
+        missing = [k for k in ROW_KEYS if not isinstance(row, dict) or k not in row]
+        if missing:
+            raise ResultsError(path, f"rows[{i}] lacks {', '.join(missing)}", fix)
+        score = row["normalized_score"]
+        if score is not None and not (isinstance(score, int | float) and math.isfinite(score)):
+            raise ResultsError(path, f"rows[{i}] has normalized_score={score!r}", fix)
+    return table
+
+
+def merge_rows(kept: list[dict], new: list[dict]) -> list[dict]:
+    """The rows of ``kept`` whose run was not evaluated again, then ``new``.
+
+    Runs are matched by their resolved ``run_dir``, so a run passed again replaces its old rows.
+    """
+    fresh = {str(Path(r["run_dir"]).resolve()) for r in new}
+    return [r for r in kept if str(Path(r["run_dir"]).resolve()) not in fresh] + list(new)
 
 
 def _ours(rows: list[dict]) -> tuple[list[str], dict]:
