@@ -81,17 +81,15 @@ def test_evaluate_rejects_a_bad_perturbation_before_loading(tmp_path):
     assert proc.returncode != 0 and "no policy checkpoint" in proc.stderr
 
 
+def _table5(run, out: Path, *extra: str) -> list[dict]:
+    """The suite on one run (1 episode of 50 steps a case) into ``out``; its rows."""
+    args = [f"runs=[{run}]", "episodes=1", "max_steps=50", f"out={out}", "progress=false"]
+    _recipe("evaluate.py", "suite=table5", *args, *extra)
+    return json.loads((out / "table5.json").read_text())["rows"]
+
+
 def test_table5_suite(smoke_run, tmp_path):
-    _recipe(
-        "evaluate.py",
-        "suite=table5",
-        f"runs=[{smoke_run}]",
-        "episodes=1",
-        "max_steps=50",
-        f"out={tmp_path}",
-        "progress=false",
-    )
-    rows = json.loads((tmp_path / "table5.json").read_text())["rows"]
+    rows = _table5(smoke_run, tmp_path)
     assert [(r["field"], r["factor"]) for r in rows] == [
         (None, None),
         ("gravity", 0.5),
@@ -127,17 +125,7 @@ def test_table5_suite_merges_an_earlier_table(smoke_run, tmp_path):
     old = tmp_path / "old" / "table5.json"
     old.parent.mkdir()
     old.write_text(json.dumps({"rows": gone + stale, "episodes": 1}))
-    _recipe(
-        "evaluate.py",
-        "suite=table5",
-        f"runs=[{smoke_run}]",
-        "episodes=1",
-        "max_steps=50",
-        f"merge={old}",
-        f"out={tmp_path / 'new'}",
-        "progress=false",
-    )
-    rows = json.loads((tmp_path / "new" / "table5.json").read_text())["rows"]
+    rows = _table5(smoke_run, tmp_path / "new", f"merge={old}")
     assert rows[0] == gone[0] and len(rows) == 4  # the gone run's row, then the 3 new ones
     assert all(r["normalized_score"] != 99.9 for r in rows)  # the stale row was replaced
     table = (tmp_path / "new" / "table5.md").read_text()
