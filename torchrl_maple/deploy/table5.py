@@ -13,7 +13,6 @@ not exist any more (a sweep's root may be gone; its ``table5.json`` is the recor
 from __future__ import annotations
 
 import json
-import math
 import statistics
 from collections import defaultdict
 from pathlib import Path
@@ -24,6 +23,7 @@ from torchrl_maple.data import env_family
 from torchrl_maple.deploy.evaluate import evaluate_deployed
 from torchrl_maple.deploy.policy import load_policy
 from torchrl_maple.errors import ResultsError, ResultsNotFoundError
+from torchrl_maple.validation import is_finite_number
 
 TABLE5_CASES: list[tuple[str, str, float]] = [
     ("walker2d", "mass", 0.5),
@@ -132,7 +132,7 @@ def read_table5(path) -> dict:
         if missing:
             raise ResultsError(path, f"rows[{i}] lacks {', '.join(missing)}", fix)
         score = row["normalized_score"]
-        if score is not None and not (isinstance(score, int | float) and math.isfinite(score)):
+        if score is not None and not is_finite_number(score):
             raise ResultsError(path, f"rows[{i}] has normalized_score={score!r}", fix)
     return table
 
