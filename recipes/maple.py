@@ -41,6 +41,7 @@ from torchrl_maple.cli import (
 )
 from torchrl_maple.cli.factories import run_config as checkpoint_config
 from torchrl_maple.io import atomic_write_json
+from torchrl_maple.precision import DEFAULT_PRECISION, resolve_precision
 from torchrl_maple.validation import (
     check_dataset_env,
     check_maple_config,
@@ -108,6 +109,9 @@ def main(cfg: DictConfig) -> dict:
         penalty_coef=float(cfg.algo.penalty_coef),
         dataset=str(dataset.path),
         behavior_return=dataset.stats.return_mean,
+        # what `precision` (auto: bf16 only on hardware with native bf16 products) became on
+        # this machine, so runs from different CPUs can be told apart
+        precision=resolve_precision(cfg.get("precision", DEFAULT_PRECISION), cfg.device),
         world_model={k: report[k] for k in report_keys if k in report},
     )
     summary["seconds"]["world_model"] = world_model_seconds

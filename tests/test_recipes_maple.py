@@ -12,6 +12,7 @@ import h5py
 import pytest
 import yaml
 
+from torchrl_maple.precision import resolve_precision
 from torchrl_maple.trainers.world_model import load_world_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,6 +52,9 @@ def test_smoke_run_writes_summary(halfcheetah_5k, tmp_path, algo, horizon, coef)
     assert summary["task"] == "halfcheetah-random"
     assert (summary["horizon"], summary["penalty_coef"]) == (horizon, coef)
     assert summary["epochs"] == 2 and summary["config"]["horizon"] == horizon
+    # the precision `auto` resolved to here, beside the configured `auto`
+    assert summary["precision"] == resolve_precision("auto", "cpu")
+    assert summary["resolved_config"]["precision"] == "auto"
     for key in ("last_return", "best_return", "last_normalized_score", "best_normalized_score"):
         assert isinstance(summary[key], float)
     for phase in ("model_rollouts", "sac_updates", "evaluation", "world_model"):
