@@ -96,6 +96,7 @@ def main(cfg: DictConfig) -> dict:
         logger=logger,
         device=cfg.device,
         progress=bool(cfg.progress),
+        resume=bool(cfg.get("resume", False)),  # a run killed while its world model trained
     )
     world_model_seconds = time.perf_counter() - t0
     trainer = make_trainer(cfg, dataset, model, env_id, str(out), logger=logger)

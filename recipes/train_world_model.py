@@ -8,6 +8,11 @@ run directory.
     python recipes/train_world_model.py dataset.path=/tmp/hc.hdf5 dataset.generate=true \
         dataset.generate_env=HalfCheetah-v5 world_model=mopo
     python recipes/train_world_model.py dataset=smoke world_model=smoke   # < 1 min
+    python recipes/train_world_model.py dataset.path=FILE resume=true hydra.run.dir=<killed run>
+
+A run writes its training state to ``checkpoints/world_model_training.pt`` every
+``world_model.checkpoint_seconds`` (300); ``resume=true`` in the same run directory continues
+from it (same settings and dataset, else one error naming what differs).
 
 The factories (``make_dataset``, ``make_world_model``) are ``torchrl_maple.cli``'s, shared with
 ``recipes/maple.py`` (same config groups). Run directory: ``outputs/train_world_model/<time>/``.
@@ -28,12 +33,28 @@ from torchrl_maple.cli import (
     make_world_model,
     recipe,
 )
+from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
+from torchrl_maple.trainers.world_model_resume import FILENAME as TRAINING
 from torchrl_maple.validation import (
     check_dataset_size,
     check_world_model_config,
     check_world_model_file,
 )
+
+
+def check_nothing_finished(out: Path) -> None:
+    """``resume=true`` in a directory whose model is saved and whose training state is gone
+    (deleted on success) would train it again from the start: refuse, before any work."""
+    if (out / "world_model.pt").is_file() and not (out / "checkpoints" / TRAINING).is_file():
+        raise ConfigError(
+            "resume",
+            True,
+            f"{out} holds a finished world model (world_model.pt) and no training checkpoint "
+            "to resume",
+            f"load it with world_model.path={out / 'world_model.pt'}, or train a new one in "
+            "another hydra.run.dir",
+        )
 
 
 @recipe("train_world_model")
@@ -45,6 +66,8 @@ def main(cfg: DictConfig) -> dict:
     check_world_model_config(wm_cfg)  # everything is checked before any collection or training
     if wm_cfg.get("path"):
         check_world_model_file(wm_cfg["path"])
+    elif cfg.get("resume"):
+        check_nothing_finished(out)
     dataset = make_dataset(cfg.dataset, out)
     if not wm_cfg.get("path"):
         check_dataset_size(len(dataset), holdout_size=wm_cfg["holdout_size"], path=dataset.path)
@@ -57,6 +80,7 @@ def main(cfg: DictConfig) -> dict:
         logger=logger,
         device=cfg.device,
         progress=bool(cfg.progress),
+        resume=bool(cfg.get("resume", False)),
     )
     summary = {
         "dataset": str(dataset.path),

@@ -223,6 +223,8 @@ def test_maple200_trains_its_own_200_member_world_model(tmp_path):
         "walker2d-medium/world_model/maple200/seed_1",
     ]
     assert "world_model=maple200" in next(j for j in wms if "maple200" in j.name).argv
+    for job in wms:  # a killed ensemble is resumed from its training state
+        assert job.resume_file == f"{job.directory}/checkpoints/world_model_training.pt"
     runs = {j.meta["algo"]: j for j in run_jobs(*args, "recipes", lambda _: [])}
     wm_arg = next(a for a in runs["maple200"].argv if a.startswith("world_model.path="))
     assert wm_arg.endswith("walker2d-medium/world_models/maple200/seed_1/world_model.pt")
@@ -297,6 +299,9 @@ def test_status_names_each_jobs_state_and_last_score(tmp_path, capsys):
     wm = tmp_path / "hopper-medium" / "world_models" / "maple" / "seed_0"
     wm.mkdir(parents=True)
     (wm / "world_model.pt").write_bytes(b"x")
+    wm200 = tmp_path / "hopper-medium" / "world_models" / "maple200" / "seed_0" / "checkpoints"
+    wm200.mkdir(parents=True)
+    (wm200 / "world_model_training.pt").write_bytes(b"x")  # killed while it trained: resumed
     busy = run("maple")
     with _lock_held_by_another_process(busy / ".job.lock"):
         rows = {r["algo"]: r for r in status.main([str(tmp_path)])}
@@ -308,11 +313,12 @@ def test_status_names_each_jobs_state_and_last_score(tmp_path, capsys):
         "td3bc": "started",
         "maple": "running",
         "world_model/maple": "finished",
+        "world_model/maple200": "stopped",
     }
     assert (rows["bc"]["last"], rows["bc"]["best"], rows["bc"]["updates"]) == (41.25, 50.5, 5000)
     assert (rows["iql"]["eval_epoch"], rows["iql"]["last"]) == (2, 17.25)
     out = capsys.readouterr().out
-    assert "2 finished, 1 running, 1 stopped, 1 started, 1 failed" in out
+    assert "2 finished, 1 running, 2 stopped, 1 started, 1 failed" in out
     assert "last evaluation at epoch 2" in out and "5000 updates, 2 min" in out
     assert sorted(p.parent.name for p in tmp_path.rglob(".job.lock")) == ["seed_0"]  # maple's
     assert (busy / ".job.lock").exists()  # the status view wrote no lock file of its own

@@ -171,6 +171,12 @@ CASES = [
     ("twm-precision", "train_world_model", [D, "precision=fp16"], "precision='fp16'"),
     ("twm-wm-precision", "train_world_model", [D, "world_model.precision=x"], "world_model.prec"),
     ("twm-not-hdf5", "train_world_model", ["dataset.path={bad}"], "{bad}"),
+    (
+        "twm-resume-done",
+        "train_world_model",
+        [D, "resume=true", "hydra.run.dir={maple}"],
+        "resume=True: {maple} holds",
+    ),
     # recipes/behavior.py
     ("behavior-env", "behavior", ["env=NoSuch-v0"], "env='NoSuch-v0'"),
     ("behavior-discrete", "behavior", ["env=CartPole-v1"], "env='CartPole-v1'"),

@@ -6,6 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from torchrl_maple.checkpoint import load_checkpoint
 from torchrl_maple.data import OfflineDataset
 from torchrl_maple.trainers.world_model import (
     _BestWeights,
@@ -174,3 +175,144 @@ def test_recipe_smoke(tmp_path):
     assert len(summary["elites"]) == 2 and summary["env_id"] == "HalfCheetah-v5"
     model = load_world_model(tmp_path / "world_model.pt")
     assert (model.obs_dim, model.act_dim) == (17, 6)
+
+
+# --------------------------------------------------------------------------- resume
+RESUME_KW = dict(num_members=3, num_elites=2, hidden=16, layers=2, batch_size=64, progress=False)
+
+
+def test_a_resumed_training_equals_an_uninterrupted_one(tmp_path):
+    """2 epochs, "killed", resumed to 5 == 5 epochs in one go: weights, history, elites."""
+    ds = linear_dataset(n=1200)
+    whole, whole_report = train_world_model(ds, max_epochs=5, patience=50, seed=3, **RESUME_KW)
+    ckpt = tmp_path / "checkpoints" / "wm.pt"
+    train_world_model(ds, max_epochs=2, patience=50, seed=3, checkpoint=ckpt, **RESUME_KW)
+    state = load_checkpoint(ckpt, "world_model_training")
+    assert state["kind"] == "world_model_training" and state["epoch"] == 2
+    resumed, report = train_world_model(
+        ds, max_epochs=5, patience=50, seed=3, checkpoint=ckpt, resume=True, **RESUME_KW
+    )
+    assert report["epochs"] == 5 and len(report["history"]) == 5
+    assert report["history"] == whole_report["history"]
+    assert report["elites"] == whole_report["elites"]
+    for name, value in whole.state_dict().items():
+        assert torch.equal(value, resumed.state_dict()[name]), name
+    # without resume=True the file is ignored (and overwritten): a fresh start
+    _, fresh = train_world_model(ds, max_epochs=1, seed=3, checkpoint=ckpt, **RESUME_KW)
+    assert fresh["history"] == whole_report["history"][:1]
+
+
+def test_the_seconds_cap_counts_the_runs_before_a_resume(tmp_path):
+    ds = linear_dataset(n=600)
+    ckpt = tmp_path / "wm.pt"
+    _, first = train_world_model(ds, max_epochs=2, checkpoint=ckpt, **RESUME_KW)
+    _, again = train_world_model(
+        ds, max_epochs=10, max_seconds=first["seconds"] / 2, checkpoint=ckpt, resume=True,
+        **RESUME_KW,
+    )  # fmt: skip
+    assert again["epochs"] == 2 and again["seconds"] >= first["seconds"]
+
+
+@pytest.mark.parametrize(
+    ("change", "named"),
+    [({"hidden": 24}, "hidden: 16 -> 24"), ({"seed": 1}, "seed: 0 -> 1"), ({"n": 900}, "dataset")],
+)
+def test_a_resume_with_other_settings_or_data_is_refused(tmp_path, change, named):
+    ckpt = tmp_path / "wm.pt"
+    train_world_model(linear_dataset(n=600), max_epochs=1, checkpoint=ckpt, **RESUME_KW)
+    kw = {**RESUME_KW, "hidden": change.get("hidden", 16)}
+    ds = linear_dataset(n=change.get("n", 600))
+    with pytest.raises(ValueError, match="world-model training checkpoint") as err:
+        train_world_model(
+            ds, max_epochs=2, seed=change.get("seed", 0), checkpoint=ckpt, resume=True, **kw
+        )
+    assert named in str(err.value) and "delete that file" in str(err.value)
+
+
+def test_make_world_model_resumes_and_then_deletes_the_training_state(tmp_path):
+    """The recipes' factory: resume from ``<run>/checkpoints/world_model_training.pt``, save
+    ``world_model.pt``, delete the training state."""
+    from omegaconf import OmegaConf
+
+    from torchrl_maple.cli import make_world_model
+
+    ds = linear_dataset(n=600)
+    ckpt = tmp_path / "checkpoints" / "world_model_training.pt"
+    train_world_model(ds, max_epochs=2, patience=50, checkpoint=ckpt, **RESUME_KW)
+    cfg = {k: v for k, v in RESUME_KW.items() if k != "progress"}
+    cfg = OmegaConf.create({**cfg, "max_epochs": 3, "patience": 50, "checkpoint_seconds": 0})
+    model, report = make_world_model(cfg, ds, tmp_path, resume=True, progress=False)
+    assert report["epochs"] == 3 and not ckpt.exists()
+    assert load_world_model(tmp_path / "world_model.pt").num_members == 3
+
+
+def test_a_resume_logs_each_epoch_once(tmp_path):
+    """Killed after logging epoch 3 with its checkpoint at epoch 2: the resumed run drops the
+    CSV row of epoch 3 before logging it again."""
+    import shutil
+
+    from torchrl.record.loggers.csv import CSVLogger
+
+    ds = linear_dataset(n=600)
+    ckpt, kept = tmp_path / "wm.pt", tmp_path / "wm_epoch2.pt"
+    logger = CSVLogger("wm", log_dir=str(tmp_path / "logs"))
+    kw = {**RESUME_KW, "patience": 50, "checkpoint": ckpt, "logger": logger}
+    train_world_model(ds, max_epochs=2, **kw)
+    shutil.copy(ckpt, kept)
+    train_world_model(ds, max_epochs=3, resume=True, **kw)
+    shutil.copy(kept, ckpt)  # as if killed after epoch 3, before its checkpoint
+    train_world_model(ds, max_epochs=4, resume=True, **kw)
+    csv = next((tmp_path / "logs").rglob("world_model/train_loss.csv"))
+    steps = [int(float(line.split(",")[0])) for line in csv.read_text().splitlines()]
+    assert steps == [1, 2, 3, 4]
+
+
+def test_recipe_killed_mid_training_resumes(tmp_path):
+    """``recipes/train_world_model.py`` killed (SIGKILL) after a checkpoint, rerun with
+    ``resume=true``: it continues from that epoch, saves the model, deletes the training state
+    and logs every epoch once."""
+    import json
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from torchrl_maple.data import collect_dataset
+
+    root = Path(__file__).resolve().parents[1]
+    data = tmp_path / "hc.hdf5"
+    collect_dataset("HalfCheetah-v5", 1500, seed=0, path=data, progress=False)
+    run = tmp_path / "run"
+    ckpt = run / "checkpoints" / "world_model_training.pt"
+    cmd = [
+        sys.executable,
+        str(root / "recipes" / "train_world_model.py"),
+        f"dataset.path={data}",
+        "world_model=smoke",
+        "world_model.checkpoint_seconds=0",
+        "world_model.patience=1000",
+        "progress=false",
+        f"hydra.run.dir={run}",
+    ]
+    proc = subprocess.Popen([*cmd, "world_model.max_epochs=100000"], cwd=root)
+    try:
+        deadline = time.monotonic() + 240
+        while not ckpt.is_file() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert ckpt.is_file(), "no checkpoint was written"
+    finally:
+        proc.kill()
+        proc.wait()
+    epoch = load_checkpoint(ckpt, "world_model_training")["epoch"]
+    assert not (run / "world_model.pt").exists() and epoch >= 1
+    out = subprocess.run(
+        [*cmd, f"world_model.max_epochs={epoch + 2}", "resume=true"],
+        cwd=root, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert f"resumed from epoch {epoch} " in out.stderr + out.stdout
+    assert json.loads((run / "summary.json").read_text())["epochs"] == epoch + 2
+    assert not ckpt.exists() and (run / "world_model.pt").is_file()
+    csv = next(run.rglob("world_model/train_loss.csv"))
+    steps = [int(float(line.split(",")[0])) for line in csv.read_text().splitlines()]
+    assert steps == list(range(1, epoch + 3))

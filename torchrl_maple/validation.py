@@ -223,6 +223,9 @@ def check_world_model_config(
     number_in(
         f"{prefix}.max_seconds", world_model.get("max_seconds"), 0.0, open_low=True, optional=True
     )
+    number_in(
+        f"{prefix}.checkpoint_seconds", world_model.get("checkpoint_seconds"), 0.0, optional=True
+    )
     if n_transitions is not None and not world_model.get("path"):
         check_dataset_size(n_transitions, holdout_size=world_model.get("holdout_size"))
 
@@ -403,6 +406,7 @@ RESUME_SAFE_KEYS = (
     "threads",
     "checkpoint_dir",
     "trainer.checkpoint_every",
+    "world_model.checkpoint_seconds",
     "allow_env_mismatch",
 )
 """Config entries (and sections) a resume may change: they cannot change the result."""

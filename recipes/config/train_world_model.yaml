@@ -13,3 +13,4 @@ device: cpu
 precision: auto         # auto (bf16 where the hardware has it) | bf16 | fp32: the ensemble's products in bfloat16 (weights, Adam fp32)
 threads: 1              # torch.set_num_threads (1 is fastest on a shared 2-core machine)
 progress: true
+resume: false           # true: continue from <hydra.run.dir>/checkpoints/world_model_training.pt (the killed run's dir)

@@ -27,7 +27,7 @@ import csv
 import json
 from pathlib import Path
 
-from torchrl_maple.baselines.sweep import lock_held
+from torchrl_maple.baselines.sweep import TRAINING_CHECKPOINT, lock_held
 from torchrl_maple.io import atomic_write_json
 
 STATES = ("finished", "running", "stopped", "started", "failed")
@@ -53,13 +53,17 @@ def _failed(log: Path) -> bool:
     return "Traceback (most recent call last)" in tail or "\nerror: " in tail
 
 
+RESUMABLE = ("checkpoint.pt", TRAINING_CHECKPOINT)
+"""A run's checkpoint, a world model's training state: a job with one is resumed."""
+
+
 def job_state(directory: Path, done_file: str) -> str:
     """One of :data:`STATES` for the job that writes ``directory / done_file``."""
     if (directory / done_file).is_file():
         return "finished"
     if lock_held(directory):
         return "running"
-    if (directory / "checkpoints" / "checkpoint.pt").is_file():
+    if any((directory / "checkpoints" / name).is_file() for name in RESUMABLE):
         return "stopped"
     return "failed" if _failed(directory / "job.log") else "started"
 

@@ -16,9 +16,9 @@ model-free runs (which need no world model, so no core waits while the ensembles
 the model-based runs; each costliest first, so that a long job does not start last.
 
 A job whose ``summary.json`` (or ``world_model.pt``) exists is finished and skipped; a job with
-a checkpoint is resumed (``resume=true``). A job holds a lock on ``<directory>/.job.lock``
-while it runs, so two sweeps on one root (say, two drivers of different algos) never run the
-same job twice: the second skips it as ``busy``.
+a checkpoint (a world model: its training state) is resumed (``resume=true``). A job holds a
+lock on ``<directory>/.job.lock`` while it runs, so two sweeps on one root (say, two drivers of
+different algos) never run the same job twice: the second skips it as ``busy``.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from pathlib import Path
 from torchrl_maple.baselines.losses import BASELINES
 from torchrl_maple.data import resolve_gym_id
 from torchrl_maple.errors import UnknownNameError
+from torchrl_maple.trainers.world_model_resume import FILENAME as TRAINING_CHECKPOINT
 
 MODEL_BASED = {"maple": "maple", "mopo_loose": "maple", "maple200": "maple200", "mopo": "mopo"}
 """Model-based algo -> its ensemble setting (the ``world_model`` config it trains)."""
@@ -155,6 +156,7 @@ def world_model_jobs(root, tasks, algos, seeds, dataset_dir, recipes, common) ->
                         argv,
                         str(d),
                         str(d / "world_model.pt"),
+                        str(d / "checkpoints" / TRAINING_CHECKPOINT),
                         meta={"task": task, "seed": seed, "setting": setting},
                     )
                 )

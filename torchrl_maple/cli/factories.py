@@ -36,6 +36,7 @@ from torchrl_maple.trainers import (
     MapleTrainer,
 )
 from torchrl_maple.trainers.world_model import load_world_model, save_world_model, train_world_model
+from torchrl_maple.trainers.world_model_resume import FILENAME as TRAINING_CHECKPOINT
 from torchrl_maple.validation import dataset_plan
 
 __all__ = [
@@ -77,10 +78,14 @@ def make_world_model(
     logger=None,
     device="cpu",
     progress: bool = True,
+    resume: bool = False,
 ):
     """Load ``cfg.path`` when set, else train on ``dataset`` and save into ``out_dir``.
 
-    Returns ``(model, report)``; a loaded model's report is the one saved with it.
+    Training writes its state to ``out_dir/checkpoints/world_model_training.pt`` every
+    ``cfg.checkpoint_seconds`` (``null``: never); ``resume`` continues from that file when it
+    exists; it is deleted once ``world_model.pt`` is saved. Returns ``(model, report)``; a
+    loaded model's report is the one saved with it.
     """
     if cfg.get("path"):
         model = load_world_model(cfg.path, dataset, device=device)
@@ -88,6 +93,8 @@ def make_world_model(
     kwargs = OmegaConf.to_container(cfg, resolve=True)
     kwargs.pop("path", None)
     max_seconds = kwargs.pop("max_seconds", None)
+    every = kwargs.pop("checkpoint_seconds", None)
+    checkpoint = Path(out_dir) / "checkpoints" / TRAINING_CHECKPOINT
     log_precision(kwargs.get("precision", DEFAULT_PRECISION), device, "world model")
     model, report = train_world_model(
         dataset,
@@ -97,10 +104,14 @@ def make_world_model(
         progress=progress,
         device=device,
         max_seconds=max_seconds,
+        checkpoint=checkpoint if every is not None else None,
+        checkpoint_seconds=every,
+        resume=resume,
     )
     report["path"] = save_world_model(
         Path(out_dir) / "world_model.pt", model, dataset, config=kwargs, report=report
     )
+    checkpoint.unlink(missing_ok=True)  # the model is saved: its training state is not needed
     return model, report
 
 

@@ -12,10 +12,16 @@
 autocast; the master weights, Adam's state, the log-variance bounds, the NLL and its reductions,
 the weight decay and the holdout MSE stay float32. Adam is PyTorch's fused single-kernel Adam
 where the device supports it.
+
+With ``checkpoint=PATH`` the training state is written there every ``checkpoint_seconds`` and
+when training stops, and ``resume=True`` continues from it exactly as an uninterrupted run
+would (:mod:`torchrl_maple.trainers.world_model_resume`).
 """
 
 from __future__ import annotations
 
+import logging
+import os
 import time
 
 import torch
@@ -27,11 +33,23 @@ from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.errors import ConfigError, NonFiniteError
 from torchrl_maple.modules.dynamics import GaussianEnsemble
 from torchrl_maple.objectives.dynamics_loss import DynamicsLoss, dynamics_targets
-from torchrl_maple.precision import DEFAULT_PRECISION, autocast, check_precision
-from torchrl_maple.trainers.world_model_io import load_world_model, save_world_model
+from torchrl_maple.precision import (
+    DEFAULT_PRECISION,
+    autocast,
+    check_precision,
+    resolve_precision,
+)
+from torchrl_maple.trainers.hooks import drop_csv_rows_after
+from torchrl_maple.trainers.world_model_io import (
+    dataset_fingerprint,
+    load_world_model,
+    save_world_model,
+)
+from torchrl_maple.trainers.world_model_resume import TrainingCheckpoint
 
 __all__ = ["holdout_mse", "load_world_model", "save_world_model", "train_world_model"]
 
+log = logging.getLogger(__name__)
 IMPROVEMENT = 0.01
 """Relative holdout-MSE improvement that counts as "improved" (the reference's threshold)."""
 
@@ -107,6 +125,9 @@ def train_world_model(
     device="cpu",
     max_seconds: float | None = None,
     precision: str = DEFAULT_PRECISION,
+    checkpoint: str | os.PathLike | None = None,
+    checkpoint_seconds: float | None = 300.0,
+    resume: bool = False,
 ) -> tuple[GaussianEnsemble, dict]:
     """Train a :class:`GaussianEnsemble` on ``dataset``; returns ``(model, report)``.
 
@@ -115,6 +136,13 @@ def train_world_model(
     that variance, averaged), ``epochs``, ``seconds``, ``n_train``, ``n_holdout`` and
     ``history`` (holdout MSE per epoch and member, ``[epochs][E]``). ``precision``:
     ``"bf16"`` (products in bfloat16, see the module doc) or ``"fp32"``.
+
+    ``checkpoint``: a file for the training state, written after the first epoch that ends
+    ``checkpoint_seconds`` after the last write (``0``: every epoch; ``None``: only when
+    training stops) and when training stops, before the best weights are restored.
+    ``resume=True`` continues from it when it exists (same settings and dataset, else a
+    ``ConfigError``); ``max_seconds`` then caps the seconds of all the runs together. The file
+    stays: delete it once the model is saved (``make_world_model`` does).
 
     Examples:
         >>> from torchrl_maple.data import collect_dataset
@@ -130,6 +158,10 @@ def train_world_model(
             "patience, batch_size, lr",
             (patience, batch_size, lr),
             "need patience >= 1, batch_size >= 1 and lr > 0",
+        )
+    if checkpoint_seconds is not None and not checkpoint_seconds >= 0:
+        raise ConfigError(
+            "checkpoint_seconds", checkpoint_seconds, "must be >= 0 or None", "e.g. 300"
         )
     t0 = time.perf_counter()
     gen = torch.Generator().manual_seed(seed)
@@ -152,28 +184,64 @@ def train_world_model(
     n_train = train.shape[0]
     boot = torch.randint(n_train, (num_members, n_train), generator=gen).to(device)
     best = _BestWeights(model, holdout_mse(model, hold))
-    epoch, stale, history = 0, 0, []
-    bar = tqdm(desc="world model", disable=not progress, unit="epoch")
-    while stale < patience and (max_epochs is None or epoch < max_epochs):
+    ckpt = TrainingCheckpoint(checkpoint, checkpoint_seconds)
+    if checkpoint is not None:
+        resolved = resolve_precision(precision, device)
+        ckpt.settings = _settings(dataset, model, holdout_size, batch_size, lr, seed, resolved)
+    parts = {"model": model, "optim": optim, "best": best, "boot": boot, "gen": gen}
+    run = ckpt.restore(resume, **parts)  # epoch, stale, history, seconds (of the runs before)
+    if run["epoch"]:  # resumed: the epochs after the checkpoint are logged again
+        log.info(
+            "world model: resumed from epoch %d of %s (%.0f s trained before)",
+            run["epoch"], checkpoint, run["seconds"],
+        )  # fmt: skip
+        drop_csv_rows_after(logger, run["epoch"], prefixes=("world_model",))
+    bar = tqdm(desc="world model", disable=not progress, unit="epoch", initial=run["epoch"])
+
+    def seconds() -> float:
+        return run["seconds"] + time.perf_counter() - t0
+
+    while run["stale"] < patience and (max_epochs is None or run["epoch"] < max_epochs):
+        if max_seconds is not None and seconds() > max_seconds:
+            break  # (a resumed run whose cap was reached before it was killed)
         train_loss = _train_epoch(loss_fn, optim, train, boot, batch_size, gen, precision)
         mse = holdout_mse(model, hold)
-        _check_finite(epoch + 1, train_loss, mse)
+        _check_finite(run["epoch"] + 1, train_loss, mse)
         improved = best.update(mse)
-        history.append(mse)
-        stale = 0 if improved.any() else stale + 1
-        epoch += 1
-        _log(logger, bar, epoch, train_loss, mse, improved)
-        if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+        run["history"].append(mse)
+        run["stale"] = 0 if improved.any() else run["stale"] + 1
+        run["epoch"] += 1
+        _log(logger, bar, run["epoch"], train_loss, mse, improved)
+        if max_seconds is not None and seconds() > max_seconds:
             break
+        ckpt.save({**run, "seconds": seconds()}, parts)
     bar.close()
+    # the state training stopped in, before the best weights are restored
+    ckpt.save({**run, "seconds": seconds()}, parts, final=True)
+    epoch, history = run["epoch"], run["history"]
     best.restore()
-    report = _finish(model, hold, epoch, time.perf_counter() - t0, n_train)
+    report = _finish(model, hold, epoch, seconds(), n_train)
     report["history"] = torch.stack(history).tolist() if history else []
     if logger is not None:
         logger.log_scalar(
             "world_model/holdout_mse_elites", report["holdout_mse_elites"], step=epoch
         )
     return model, report
+
+
+def _settings(dataset, model, holdout_size, batch_size, lr, seed, precision) -> dict:
+    """What a checkpoint of this training must have been written with to be resumed."""
+    fingerprint = dataset_fingerprint(dataset)
+    return {
+        "dataset_sha256": fingerprint["sha256"],
+        "n_transitions": fingerprint["n_transitions"],
+        **model.config(),
+        "holdout_size": holdout_size,
+        "batch_size": int(batch_size),
+        "lr": float(lr),
+        "seed": int(seed),
+        "precision": precision,
+    }
 
 
 def _check_finite(epoch: int, train_loss: torch.Tensor, mse: torch.Tensor) -> None:

@@ -6,7 +6,8 @@ layers: 4
 holdout_size: null      # null: min(0.2 N, 1000)
 patience: 5             # epochs without any member improving before stopping
 max_epochs: null        # null: until early stopping
-max_seconds: null       # wall-clock cap of training (null: none)
+max_seconds: null       # wall-clock cap of training (null: none); a resumed run counts the seconds before
+checkpoint_seconds: 300 # write <run dir>/checkpoints/world_model_training.pt this often (0: every epoch; null: never)
 batch_size: 256         # transitions per member per step
 lr: 1.0e-3
 precision: ${oc.select:precision,auto}   # the run's precision (auto | bf16 | fp32)
