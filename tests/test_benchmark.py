@@ -234,8 +234,9 @@ def test_maple200_trains_its_own_200_member_world_model(tmp_path):
     with initialize_config_dir(config_dir=CONFIG, version_base=None):
         cfg = compose("benchmark", ["budget=cpu"])
     b = OmegaConf.to_container(cfg.budget, resolve=True)
-    assert resolve_budget(b, "maple200")["world_model"]["max_seconds"] == 7200
-    assert resolve_budget(b, "maple")["world_model"]["max_seconds"] == 1800
+    # epochs, not seconds: the same work on every machine
+    assert resolve_budget(b, "maple200")["world_model"] == {"max_epochs": 22}
+    assert resolve_budget(b, "maple")["world_model"] == {"max_epochs": 75}
 
 
 @contextlib.contextmanager
