@@ -35,7 +35,7 @@ from torchrl_maple.cli import (
 )
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
-from torchrl_maple.trainers.world_model_resume import FILENAME as TRAINING
+from torchrl_maple.trainers.world_model_resume import training_checkpoint_path
 from torchrl_maple.validation import (
     check_dataset_size,
     check_world_model_config,
@@ -46,7 +46,7 @@ from torchrl_maple.validation import (
 def check_nothing_finished(out: Path) -> None:
     """``resume=true`` in a directory whose model is saved and whose training state is gone
     (deleted on success) would train it again from the start: refuse, before any work."""
-    if (out / "world_model.pt").is_file() and not (out / "checkpoints" / TRAINING).is_file():
+    if (out / "world_model.pt").is_file() and not training_checkpoint_path(out).is_file():
         raise ConfigError(
             "resume",
             True,

@@ -424,6 +424,16 @@ def flatten_config(cfg: Mapping, prefix: str = "") -> dict:
     return flat
 
 
+def config_diffs(saved: Mapping, new: Mapping, skip=lambda key: False) -> list[str]:
+    """``"key: old -> new"`` for each key (of flat mappings) whose values differ, sorted, except
+    the keys ``skip`` accepts; a key missing on one side reads ``<unset>``."""
+    return [
+        f"{key}: {saved.get(key, '<unset>')!r} -> {new.get(key, '<unset>')!r}"
+        for key in sorted(set(saved) | set(new))
+        if not skip(key) and saved.get(key) != new.get(key)
+    ]
+
+
 def check_resume_config(
     saved: Mapping | None,
     new: Mapping,
@@ -444,13 +454,9 @@ def check_resume_config(
     old, cur = flatten_config(saved), flatten_config(new)
 
     def is_safe(key: str) -> bool:
-        return any(key == s or key.startswith(s + ".") for s in safe)
+        return key == epochs_key or any(key == s or key.startswith(s + ".") for s in safe)
 
-    diffs = [
-        f"{key}: {old.get(key, '<unset>')!r} -> {cur.get(key, '<unset>')!r}"
-        for key in sorted(set(old) | set(cur))
-        if key != epochs_key and not is_safe(key) and old.get(key) != cur.get(key)
-    ]
+    diffs = config_diffs(old, cur, skip=is_safe)
     epochs = cur.get(epochs_key)
     if epochs is not None and epochs < checkpoint_epoch:
         diffs.append(f"{epochs_key}: {epochs} is below the checkpoint's epoch {checkpoint_epoch}")

@@ -27,8 +27,9 @@ import csv
 import json
 from pathlib import Path
 
-from torchrl_maple.baselines.sweep import TRAINING_CHECKPOINT, lock_held
+from torchrl_maple.baselines.sweep import lock_held
 from torchrl_maple.io import atomic_write_json
+from torchrl_maple.trainers.world_model_resume import FILENAME as TRAINING_CHECKPOINT
 
 STATES = ("finished", "running", "stopped", "started", "failed")
 

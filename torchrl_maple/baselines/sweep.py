@@ -34,7 +34,7 @@ from pathlib import Path
 from torchrl_maple.baselines.losses import BASELINES
 from torchrl_maple.data import resolve_gym_id
 from torchrl_maple.errors import UnknownNameError
-from torchrl_maple.trainers.world_model_resume import FILENAME as TRAINING_CHECKPOINT
+from torchrl_maple.trainers.world_model_resume import training_checkpoint_path
 
 MODEL_BASED = {"maple": "maple", "mopo_loose": "maple", "maple200": "maple200", "mopo": "mopo"}
 """Model-based algo -> its ensemble setting (the ``world_model`` config it trains)."""
@@ -156,7 +156,7 @@ def world_model_jobs(root, tasks, algos, seeds, dataset_dir, recipes, common) ->
                         argv,
                         str(d),
                         str(d / "world_model.pt"),
-                        str(d / "checkpoints" / TRAINING_CHECKPOINT),
+                        str(training_checkpoint_path(d)),
                         meta={"task": task, "seed": seed, "setting": setting},
                     )
                 )

@@ -36,7 +36,7 @@ from torchrl_maple.trainers import (
     MapleTrainer,
 )
 from torchrl_maple.trainers.world_model import load_world_model, save_world_model, train_world_model
-from torchrl_maple.trainers.world_model_resume import FILENAME as TRAINING_CHECKPOINT
+from torchrl_maple.trainers.world_model_resume import training_checkpoint_path
 from torchrl_maple.validation import dataset_plan
 
 __all__ = [
@@ -94,7 +94,7 @@ def make_world_model(
     kwargs.pop("path", None)
     max_seconds = kwargs.pop("max_seconds", None)
     every = kwargs.pop("checkpoint_seconds", None)
-    checkpoint = Path(out_dir) / "checkpoints" / TRAINING_CHECKPOINT
+    checkpoint = training_checkpoint_path(out_dir)
     log_precision(kwargs.get("precision", DEFAULT_PRECISION), device, "world model")
     model, report = train_world_model(
         dataset,

@@ -184,10 +184,12 @@ def train_world_model(
     n_train = train.shape[0]
     boot = torch.randint(n_train, (num_members, n_train), generator=gen).to(device)
     best = _BestWeights(model, holdout_mse(model, hold))
-    ckpt = TrainingCheckpoint(checkpoint, checkpoint_seconds)
-    if checkpoint is not None:
-        resolved = resolve_precision(precision, device)
-        ckpt.settings = _settings(dataset, model, holdout_size, batch_size, lr, seed, resolved)
+    settings = (  # (hashes the dataset: only when there is a file to match)
+        _settings(dataset, model, holdout_size, batch_size, lr, seed, precision, device)
+        if checkpoint is not None
+        else {}
+    )
+    ckpt = TrainingCheckpoint(checkpoint, checkpoint_seconds, settings)
     parts = {"model": model, "optim": optim, "best": best, "boot": boot, "gen": gen}
     run = ckpt.restore(resume, **parts)  # epoch, stale, history, seconds (of the runs before)
     if run["epoch"]:  # resumed: the epochs after the checkpoint are logged again
@@ -218,18 +220,17 @@ def train_world_model(
     bar.close()
     # the state training stopped in, before the best weights are restored
     ckpt.save({**run, "seconds": seconds()}, parts, final=True)
-    epoch, history = run["epoch"], run["history"]
     best.restore()
-    report = _finish(model, hold, epoch, seconds(), n_train)
-    report["history"] = torch.stack(history).tolist() if history else []
+    report = _finish(model, hold, run["epoch"], seconds(), n_train)
+    report["history"] = torch.stack(run["history"]).tolist() if run["history"] else []
     if logger is not None:
         logger.log_scalar(
-            "world_model/holdout_mse_elites", report["holdout_mse_elites"], step=epoch
+            "world_model/holdout_mse_elites", report["holdout_mse_elites"], step=run["epoch"]
         )
     return model, report
 
 
-def _settings(dataset, model, holdout_size, batch_size, lr, seed, precision) -> dict:
+def _settings(dataset, model, holdout_size, batch_size, lr, seed, precision, device) -> dict:
     """What a checkpoint of this training must have been written with to be resumed."""
     fingerprint = dataset_fingerprint(dataset)
     return {
@@ -240,7 +241,7 @@ def _settings(dataset, model, holdout_size, batch_size, lr, seed, precision) -> 
         "batch_size": int(batch_size),
         "lr": float(lr),
         "seed": int(seed),
-        "precision": precision,
+        "precision": resolve_precision(precision, device),
     }
 
 

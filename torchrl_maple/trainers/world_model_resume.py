@@ -18,18 +18,32 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import torch
 
 from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
 from torchrl_maple.errors import ConfigError
+from torchrl_maple.validation import config_diffs
 
 KIND = "world_model_training"
 """The checkpoint kind of a world model's training state (:mod:`torchrl_maple.checkpoint`)."""
 FILENAME = "world_model_training.pt"
 """Its file name in a run's ``checkpoints/`` folder."""
 
-__all__ = ["FILENAME", "KIND", "TrainingCheckpoint", "restore_training", "save_training"]
+__all__ = [
+    "FILENAME",
+    "KIND",
+    "TrainingCheckpoint",
+    "restore_training",
+    "save_training",
+    "training_checkpoint_path",
+]
+
+
+def training_checkpoint_path(run_dir) -> Path:
+    """``<run_dir>/checkpoints/world_model_training.pt``: where the recipes keep the state."""
+    return Path(run_dir) / "checkpoints" / FILENAME
 
 
 class TrainingCheckpoint:
@@ -37,8 +51,8 @@ class TrainingCheckpoint:
     ``None``: only when training stops) the training state is written; ``settings`` are what
     a resume must match (set by the trainer)."""
 
-    def __init__(self, path=None, every: float | None = 300.0):
-        self.path, self.every, self.settings = path, every, {}
+    def __init__(self, path=None, every: float | None = 300.0, settings: dict | None = None):
+        self.path, self.every, self.settings = path, every, dict(settings or {})
         self._saved_at = time.perf_counter()
 
     def restore(self, resume: bool, **parts) -> dict:
@@ -121,11 +135,7 @@ def restore_training(path, settings: dict, *, model, optim, best, boot, gen) -> 
 
 
 def _check_settings(path, saved: dict, current: dict) -> None:
-    diffs = [
-        f"{key}: {saved.get(key, '<unset>')!r} -> {current.get(key, '<unset>')!r}"
-        for key in sorted(set(saved) | set(current))
-        if saved.get(key) != current.get(key)
-    ]
+    diffs = config_diffs(saved, current)
     if diffs:
         raise ConfigError(
             "resume",
