@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from torchrl_maple.report import main, score_matrices, write_report
+from torchrl_maple.report import aggregate_rows, main, score_matrices, write_report
 
 # (task, algo, seed, last, best)
 RUNS = [
@@ -145,3 +145,25 @@ def test_a_damaged_summary_is_named_and_the_cli_says_it_in_one_line(results, tmp
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and "error: " in err and "Traceback" not in err
     assert "seed_9/summary.json" in err and not (tmp_path / "out").exists()
+
+
+def _summary(task, algo, seed, score):
+    return dict(task=task, algo=algo, seed=seed, budget="cpu", last_normalized_score=score)
+
+
+def test_bootstrap_intervals_are_reproducible_and_independent_between_algorithms():
+    """The same summaries give the same intervals (rliable draws from numpy's global RNG, which
+    the report seeds), and new runs of BC leave IQL's intervals as they were."""
+    base = [
+        _summary(task, algo, seed, (10.0 + 13.0 * seed**2) * scale + offset)
+        for task, offset in (("hopper-medium", 0.0), ("walker2d-medium", 5.0))
+        for algo, scale in (("bc", 1.0), ("iql", 2.0))
+        for seed in range(3)
+    ]
+    first = {r["algo"]: r for r in aggregate_rows(base, reps=200)}
+    again = {r["algo"]: r for r in aggregate_rows(base, reps=200)}
+    assert again == first
+    extra = [_summary("hopper-medium", "bc", 3, 99.0), _summary("walker2d-medium", "bc", 3, 1.0)]
+    after = {r["algo"]: r for r in aggregate_rows(base + extra, reps=200)}
+    assert after["iql"] == first["iql"]
+    assert after["bc"] != first["bc"]

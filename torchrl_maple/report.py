@@ -267,6 +267,23 @@ def score_matrices(summaries: list[dict]) -> dict[str, np.ndarray]:
     return out
 
 
+def _seeded_interval_estimates(rly, algo, matrix, fn, reps, seed):
+    """rliable's bootstrap for one algorithm from its own stream seeded with ``seed``.
+
+    rliable's ``StratifiedBootstrap`` draws its resamples from numpy's global RNG (its
+    ``random_state`` argument does not reach them), so the global RNG is seeded here and
+    restored afterwards: the same summaries give the same intervals, and a new run of one
+    algorithm leaves the other algorithms' intervals as they were."""
+    saved = np.random.get_state()
+    try:
+        np.random.seed(seed)
+        return rly.get_interval_estimates(
+            {algo: matrix}, fn, reps=reps, random_state=np.random.RandomState(seed)
+        )
+    finally:
+        np.random.set_state(saved)
+
+
 def aggregate_rows(summaries: list[dict], *, reps: int = 2000, seed: int = 0) -> list[dict]:
     """IQM and mean over all (task, seed) runs, 95% stratified bootstrap CIs (rliable)."""
     from rliable import library as rly
@@ -281,9 +298,11 @@ def aggregate_rows(summaries: list[dict], *, reps: int = 2000, seed: int = 0) ->
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
-        points, intervals = rly.get_interval_estimates(
-            matrices, fn, reps=reps, random_state=np.random.RandomState(seed)
-        )
+        points, intervals = {}, {}
+        for algo, matrix in matrices.items():
+            point, interval = _seeded_interval_estimates(rly, algo, matrix, fn, reps, seed)
+            points.update(point)
+            intervals.update(interval)
     rows = []
     for algo in matrices:
         (iqm, mean), ci = points[algo], intervals[algo]
