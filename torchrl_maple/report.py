@@ -273,7 +273,8 @@ def _seeded_interval_estimates(rly, algo, matrix, fn, reps, seed):
     rliable's ``StratifiedBootstrap`` draws its resamples from numpy's global RNG (its
     ``random_state`` argument does not reach them), so the global RNG is seeded here and
     restored afterwards: the same summaries give the same intervals, and a new run of one
-    algorithm leaves the other algorithms' intervals as they were."""
+    algorithm leaves the other algorithms' intervals as they were. ``random_state`` is still
+    passed, so that a rliable which draws from it stays seeded too."""
     saved = np.random.get_state()
     try:
         np.random.seed(seed)
