@@ -30,6 +30,7 @@ from pathlib import Path
 
 import torch
 
+from torchrl_maple.allocator import keep_freed_memory
 from torchrl_maple.cli import (
     check_demo_args,
     dataset_quality,
@@ -143,6 +144,7 @@ def run_algo(algo: str, args, dataset, model, out: Path, progress: bool = True) 
 def _run_in_child(algo: str, args, dataset_path: str, model, out: str, queue) -> None:
     """A second process's run (one torch thread, no progress bar): its summary or its error."""
     torch.set_num_threads(args.threads)
+    keep_freed_memory()
     try:
         with tqdm_logging(quiet_torchrl=True):
             summary = run_algo(algo, args, read_d4rl(dataset_path), model, Path(out), False)
@@ -210,6 +212,7 @@ def main(argv=None) -> dict:
     args = parse_args(argv)
     check_demo_args(args)  # counts >= 1, a known env: before any collection
     torch.set_num_threads(args.threads)
+    keep_freed_memory()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

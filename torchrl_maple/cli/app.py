@@ -26,6 +26,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_maple.allocator import keep_freed_memory
 from torchrl_maple.cli.errors import EXIT_USER_ERROR, user_errors
 from torchrl_maple.cli.loggers import MissingExtraError, require_logger
 from torchrl_maple.console import tqdm_logging
@@ -61,7 +62,9 @@ if not OmegaConf.has_resolver("recipe_groups"):
 
 
 def _check_start_up(cfg: DictConfig) -> None:
-    """Checks that need no data: the optional logger package."""
+    """Start-up, before any data: the optional logger package, and the process's allocation
+    policy (:func:`~torchrl_maple.allocator.keep_freed_memory`; ``TORCHRL_MAPLE_MALLOC``)."""
+    keep_freed_memory()
     logger_type = OmegaConf.select(cfg, "logger.type")
     if logger_type is not None:
         require_logger(str(logger_type))
