@@ -166,7 +166,7 @@ def test_registered_id_factory_and_torchrl_env():
 @pytest.mark.parametrize(
     "spec,match",
     [
-        ("density:0.5", "unknown field 'density'"),
+        ("density:0.5", r"unknown field 'density' \(the paper's 'density' is 'mass' here\)"),
         ("gravity:0", "must be finite and > 0"),
         ("gravity:-1.5", "must be finite and > 0"),
         ("gravity:inf", "must be finite and > 0"),

@@ -98,7 +98,8 @@ def parse_perturbation(spec) -> dict[str, float]:
             name, value = match.groups()
         name = str(name).strip().lower()
         if name not in PERTURB_FIELDS:
-            raise _bad(spec, f"unknown field {name!r}")
+            hint = " (the paper's 'density' is 'mass' here)" if name == "density" else ""
+            raise _bad(spec, f"unknown field {name!r}{hint}")
         if name in out:
             raise _bad(spec, f"{name!r} is given twice")
         out[name] = _factor(spec, name, value)
