@@ -24,6 +24,8 @@ import ctypes.util
 import functools
 import os
 
+from torchrl_maple.errors import ConfigError
+
 __all__ = ["ENV_SWITCH", "keep_freed_memory"]
 
 ENV_SWITCH = "TORCHRL_MAPLE_MALLOC"
@@ -54,8 +56,6 @@ def keep_freed_memory() -> bool:
     """
     setting = os.environ.get(ENV_SWITCH, "keep").strip().lower()
     if setting not in ("keep", "default"):
-        from torchrl_maple.errors import ConfigError
-
         fix = f"unset {ENV_SWITCH} or set it to default"
         raise ConfigError(ENV_SWITCH, setting, "must be 'keep' or 'default'", fix)
     libc = _glibc()
