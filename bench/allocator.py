@@ -32,8 +32,8 @@ def child(members: list[int], steps: int, precision: str, threads: int, clock: s
     import world_model as bench  # bench/world_model.py
 
     from torchrl_maple.allocator import keep_freed_memory
-    from torchrl_maple.modules import GaussianEnsemble
     from torchrl_maple.precision import resolve_precision
+    from torchrl_maple.world_model import GaussianEnsemble
 
     torch.set_num_threads(threads)
     active = keep_freed_memory()

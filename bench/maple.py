@@ -33,10 +33,10 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl_maple.data import collect_dataset
 from torchrl_maple.envs import imagine, make_model_env
 from torchrl_maple.io import to_strict_json
-from torchrl_maple.modules import GaussianEnsemble
 from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.precision import DEFAULT_PRECISION
-from torchrl_maple.trainers.world_model import make_adam
+from torchrl_maple.world_model import GaussianEnsemble
+from torchrl_maple.world_model.training import make_adam
 
 DO, DA = 17, 6
 FAST = DEFAULT_PRECISION

@@ -40,7 +40,7 @@ from torchrl_maple import load_policy
 from torchrl_maple.data import read_d4rl
 from torchrl_maple.envs.termination import get_termination
 from torchrl_maple.io import to_strict_json
-from torchrl_maple.trainers.world_model_io import load_world_model
+from torchrl_maple.world_model.file_format import load_world_model
 
 
 def set_state_from_observation(env, observation: np.ndarray) -> np.ndarray:

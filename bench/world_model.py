@@ -33,11 +33,11 @@ from torch.nn import functional as F
 from torchrl_maple.data import DatasetStats
 from torchrl_maple.envs import EnsembleModelEnv, imagine
 from torchrl_maple.io import to_strict_json
-from torchrl_maple.modules import GaussianEnsemble
-from torchrl_maple.modules.dynamics import auto_chunk_size
-from torchrl_maple.objectives.dynamics_loss import DynamicsLoss
 from torchrl_maple.precision import DEFAULT_PRECISION, autocast
-from torchrl_maple.trainers.world_model import make_adam
+from torchrl_maple.world_model import GaussianEnsemble
+from torchrl_maple.world_model.gaussian import auto_chunk_size
+from torchrl_maple.world_model.loss import DynamicsLoss
+from torchrl_maple.world_model.training import make_adam
 
 OBS, ACT = 17, 6
 

@@ -28,7 +28,7 @@ from torchrl_maple.envs import default_clip_bounds
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_bytes, atomic_write_json, check_output_file
 from torchrl_maple.trainers.maple import offline_hidden_states
-from torchrl_maple.trainers.world_model_io import load_world_model
+from torchrl_maple.world_model.file_format import load_world_model
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

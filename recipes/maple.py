@@ -47,7 +47,6 @@ from torchrl_maple.cli.factories import run_config as checkpoint_config
 from torchrl_maple.io import atomic_write_json
 from torchrl_maple.modules.actor_critic import make_log_std_head
 from torchrl_maple.precision import DEFAULT_PRECISION, resolve_precision
-from torchrl_maple.trainers.world_model_resume import training_checkpoint_path
 from torchrl_maple.validation import (
     check_dataset_env,
     check_maple_config,
@@ -55,6 +54,7 @@ from torchrl_maple.validation import (
     check_resume_has_checkpoint,
     check_world_model_file,
 )
+from torchrl_maple.world_model.resume import training_checkpoint_path
 
 
 def validate_run(cfg: DictConfig) -> None:

@@ -35,12 +35,12 @@ from torchrl_maple.cli import (
 )
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
-from torchrl_maple.trainers.world_model_resume import training_checkpoint_path
 from torchrl_maple.validation import (
     check_dataset_size,
     check_world_model_config,
     check_world_model_file,
 )
+from torchrl_maple.world_model.resume import training_checkpoint_path
 
 
 def check_nothing_finished(out: Path) -> None:

@@ -35,8 +35,8 @@ def test_bad_files_fail_clearly(tmp_path):
 
 
 def test_legacy_world_model_files_still_load(tmp_path):
-    from torchrl_maple.modules import GaussianEnsemble
-    from torchrl_maple.trainers.world_model_io import load_world_model
+    from torchrl_maple.world_model import GaussianEnsemble
+    from torchrl_maple.world_model.file_format import load_world_model
 
     model = GaussianEnsemble(3, 1, num_members=2, num_elites=1, hidden=4, layers=1)
     legacy = {

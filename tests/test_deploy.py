@@ -21,7 +21,7 @@ from torchrl_maple.data import collect_dataset
 from torchrl_maple.deploy import PolicyLoadError
 from torchrl_maple.io import load_torch_file
 from torchrl_maple.trainers import Checkpointing, MapleConfig, MapleTrainer
-from torchrl_maple.trainers.world_model import train_world_model
+from torchrl_maple.world_model import train_world_model
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -202,7 +202,7 @@ def test_bad_paths_and_shapes_fail_clearly(maple_run, pendulum_model, tmp_path):
     (tmp_path / "junk.pt").write_text("not a checkpoint")
     with pytest.raises(PolicyLoadError, match="cannot read"):
         load_policy(tmp_path / "junk.pt")
-    from torchrl_maple.trainers.world_model_io import save_world_model
+    from torchrl_maple.world_model.file_format import save_world_model
 
     save_world_model(tmp_path / "wm.pt", pendulum_model[1])
     with pytest.raises(PolicyLoadError, match="world model, not a policy"):

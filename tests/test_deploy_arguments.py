@@ -25,7 +25,7 @@ from torchrl_maple.errors import (
     ObservationError,
     ResultsError,
 )
-from torchrl_maple.modules.dynamics import GaussianEnsemble
+from torchrl_maple.world_model.gaussian import GaussianEnsemble
 
 
 def _policy(recurrent: bool = True, seed: int = 0) -> DeployedPolicy:

@@ -10,7 +10,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl_maple.data import collect_dataset, make_segments
 from torchrl_maple.envs import imagine, make_model_env
 from torchrl_maple.objectives import make_maple_loss
-from torchrl_maple.trainers.world_model import make_adam, train_world_model
+from torchrl_maple.world_model.training import make_adam, train_world_model
 
 DEVICES = [
     "cpu",
@@ -80,8 +80,8 @@ def test_world_model_rollout_and_update_stay_on_the_device(device, precision):
 
 @pytest.mark.parametrize("device", DEVICES)
 def test_trainer_epoch_keeps_data_states_and_pools_on_the_device(device):
-    from torchrl_maple.modules import GaussianEnsemble
     from torchrl_maple.trainers import MapleConfig, MapleTrainer
+    from torchrl_maple.world_model import GaussianEnsemble
 
     data = collect_dataset("Pendulum-v1", 400, seed=0, progress=False)
     model = GaussianEnsemble(3, 1, num_members=3, hidden=16, layers=2, stats=data.stats)

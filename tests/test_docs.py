@@ -143,7 +143,7 @@ def test_docs_site_builds_strict_with_the_reference_pages(tmp_path):
         "api/objectives/index.html": "torchrl_maple.objectives.make_maple_loss",
         "api/deploy/index.html": "torchrl_maple.deploy.load_policy",
         "api/trainers/index.html": "torchrl_maple.trainers.MapleTrainer",
-        "api/world_model/index.html": "torchrl_maple.trainers.world_model.train_world_model",
+        "api/world_model/index.html": "torchrl_maple.world_model.train_world_model",
         "api/data/index.html": "torchrl_maple.data.read_d4rl",
     }
     for page, anchor in pages.items():

@@ -7,8 +7,13 @@ import torch
 from tensordict import TensorDict
 from torch.nn import functional as F
 
-from torchrl_maple.modules import EnsembleLinear, EnsembleMLP, GaussianEnsemble, ensemble_td_module
-from torchrl_maple.objectives.dynamics_loss import DynamicsLoss
+from torchrl_maple.world_model import (
+    EnsembleLinear,
+    EnsembleMLP,
+    GaussianEnsemble,
+    ensemble_td_module,
+)
+from torchrl_maple.world_model.loss import DynamicsLoss
 
 
 def _batch(e, b, do=3, da=2):

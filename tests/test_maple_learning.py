@@ -15,7 +15,7 @@ from torchrl_maple.envs import make_model_env, register_termination
 from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
 from torchrl_maple.objectives import make_maple_loss
 from torchrl_maple.trainers import Evaluation, HiddenStateRefresh, MapleConfig, MapleTrainer
-from torchrl_maple.trainers.world_model import train_world_model
+from torchrl_maple.world_model import train_world_model
 
 
 def inverted_pendulum_termination(obs, act, next_obs):

@@ -26,7 +26,7 @@ from torchrl_maple.trainers import (
     offline_hidden_states,
     save_trainer,
 )
-from torchrl_maple.trainers.world_model import train_world_model
+from torchrl_maple.world_model import train_world_model
 
 HID = 16
 

@@ -20,7 +20,8 @@ from torchrl_maple.envs import (
     register_termination,
 )
 from torchrl_maple.envs.model_env import default_clip_bounds
-from torchrl_maple.modules import ContextExtractor, GaussianEnsemble
+from torchrl_maple.modules import ContextExtractor
+from torchrl_maple.world_model import GaussianEnsemble
 
 DO, DA, E = 3, 2, 4
 
@@ -367,7 +368,7 @@ def test_collector_keeps_the_stored_recurrent_start_states():
 
 
 def test_make_model_env_from_a_model_or_a_saved_file(tmp_path):
-    from torchrl_maple.trainers.world_model_io import save_world_model
+    from torchrl_maple.world_model.file_format import save_world_model
 
     ds = collect_dataset("Pendulum-v1", 300, seed=0, progress=False)
     model = GaussianEnsemble(3, 1, num_members=3, num_elites=2, hidden=8, layers=1, stats=ds.stats)

@@ -8,11 +8,12 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
-from torchrl_maple.modules import GaussianEnsemble, make_actor, make_critic
+from torchrl_maple.modules import make_actor, make_critic
 from torchrl_maple.modules.mixed_precision import Float32Linear
 from torchrl_maple.modules.twin_critic import BatchedQValue, supports_batched
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss
 from torchrl_maple.precision import autocast, check_precision, compute_dtype
+from torchrl_maple.world_model import GaussianEnsemble
 
 
 def test_check_precision_names_the_choices():
@@ -181,7 +182,7 @@ def test_sequence_sac_bf16_losses_match_fp32_and_train_the_fp32_weights():
 
 def test_world_model_bf16_learns_like_fp32():
     from torchrl_maple.data import collect_dataset
-    from torchrl_maple.trainers.world_model import train_world_model
+    from torchrl_maple.world_model.training import train_world_model
 
     data = collect_dataset("Pendulum-v1", 1200, seed=0, progress=False)
     mse = {}

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from torchrl_maple.precision import resolve_precision
-from torchrl_maple.trainers.world_model import load_world_model
+from torchrl_maple.world_model.training import load_world_model
 
 ROOT = Path(__file__).resolve().parents[1]
 RECIPE = str(ROOT / "recipes" / "maple.py")

@@ -21,7 +21,7 @@ from torchrl_maple.data import collect_dataset
 from torchrl_maple.errors import CheckpointError, ConfigError, MapleError, NonFiniteError
 from torchrl_maple.trainers import Checkpointing, LogMetrics, MapleConfig, MapleTrainer
 from torchrl_maple.trainers.checkpoint import load_trainer
-from torchrl_maple.trainers.world_model import train_world_model
+from torchrl_maple.world_model import train_world_model
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -30,8 +30,8 @@ from torchrl_maple.io import (
     load_torch_file,
     main,
 )
-from torchrl_maple.modules.dynamics import GaussianEnsemble
-from torchrl_maple.trainers.world_model_io import load_world_model, save_world_model
+from torchrl_maple.world_model.file_format import load_world_model, save_world_model
+from torchrl_maple.world_model.gaussian import GaussianEnsemble
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAPSHOTS = sorted((ROOT / "torchrl_maple" / "behavior" / "snapshots").glob("*/*.pt"))

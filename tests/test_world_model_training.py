@@ -8,7 +8,7 @@ from tensordict import TensorDict
 
 from torchrl_maple.checkpoint import load_checkpoint
 from torchrl_maple.data import OfflineDataset
-from torchrl_maple.trainers.world_model import (
+from torchrl_maple.world_model.training import (
     _BestWeights,
     load_world_model,
     save_world_model,
@@ -103,7 +103,7 @@ def test_early_stopping_restores_each_members_best_weights(trained):
 
 
 def test_best_weights_keep_and_restore_per_member():
-    from torchrl_maple.modules import GaussianEnsemble
+    from torchrl_maple.world_model import GaussianEnsemble
 
     model = GaussianEnsemble(2, 1, num_members=3, hidden=4, layers=1)
     keeper = _BestWeights(model, torch.tensor([1.0, 1.0, 1.0]))
@@ -207,7 +207,7 @@ def test_the_seconds_cap_counts_the_runs_before_a_resume(tmp_path):
     before any epoch, and its report counts them. Compared with the checkpoint's own count (the
     first run's report is taken a moment after its final save), so no wall-clock race."""
     from torchrl_maple.checkpoint import load_checkpoint
-    from torchrl_maple.trainers.world_model_resume import KIND
+    from torchrl_maple.world_model.resume import KIND
 
     ds = linear_dataset(n=600)
     ckpt = tmp_path / "wm.pt"

@@ -357,6 +357,38 @@ def plain_data(obj, where: str = "file"):
     )
 
 
+def drop_csv_rows_after(
+    logger, epoch: int, *, prefixes: tuple[str, ...] = ("",), keep_prefixes: tuple[str, ...] = ()
+) -> int:
+    """Delete the rows with step > ``epoch`` of a TorchRL ``CSVLogger``'s scalars whose names
+    start with one of ``prefixes`` and none of ``keep_prefixes`` (a resumed run logs those
+    steps again); returns how many were dropped. Other loggers: nothing to do."""
+    log_dir = getattr(getattr(logger, "experiment", None), "log_dir", None)
+    scalars = Path(log_dir) / "scalars" if isinstance(log_dir, str) else None
+    if scalars is None or not scalars.is_dir():
+        return 0
+    dropped = 0
+    for csv in sorted(scalars.rglob("*.csv")):
+        name = csv.relative_to(scalars).as_posix()
+        if not name.startswith(prefixes) or (keep_prefixes and name.startswith(keep_prefixes)):
+            continue
+        lines = csv.read_text().splitlines(keepends=True)
+        keep = [line for line in lines if _csv_step(line) <= epoch]
+        if len(keep) != len(lines):
+            with open(csv, "r+") as f:  # in place: the logger may hold it open to append
+                f.write("".join(keep))
+                f.truncate()
+            dropped += len(lines) - len(keep)
+    return dropped
+
+
+def _csv_step(line: str) -> float:
+    try:
+        return float(line.split(",", 1)[0])
+    except ValueError:
+        return -1.0  # a header or a damaged line: keep it
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m torchrl_maple.io convert OLD NEW [--overwrite]``; see convert_legacy_file."""
     args = list(sys.argv[1:] if argv is None else argv)

@@ -354,7 +354,7 @@ def _check_action_bounds(where, actions, low, high, env_id, tolerance) -> None:
 def check_world_model_file(path, dataset=None) -> dict:
     """A world model to load: exists, readable, checksum intact, and (with ``dataset``) fits
     its dims. Returns the file's payload."""
-    from torchrl_maple.trainers.world_model_io import read_world_model_file
+    from torchrl_maple.world_model.file_format import read_world_model_file
 
     payload = read_world_model_file(path)
     cfg = payload["model_config"]

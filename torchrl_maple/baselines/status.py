@@ -41,8 +41,8 @@ from torchrl_maple.summaries import (
     read_json_object,
     summary_finished,
 )
-from torchrl_maple.trainers.world_model_resume import FILENAME as TRAINING_CHECKPOINT
 from torchrl_maple.validation import is_finite_number
+from torchrl_maple.world_model.resume import FILENAME as TRAINING_CHECKPOINT
 
 log = logging.getLogger(__name__)
 

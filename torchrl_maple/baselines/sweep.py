@@ -36,7 +36,7 @@ from torchrl_maple.baselines.losses import BASELINES
 from torchrl_maple.data import resolve_gym_id
 from torchrl_maple.errors import UnknownNameError
 from torchrl_maple.summaries import summary_finished
-from torchrl_maple.trainers.world_model_resume import training_checkpoint_path
+from torchrl_maple.world_model.resume import training_checkpoint_path
 
 MODEL_BASED = {"maple": "maple", "mopo_loose": "maple", "maple200": "maple200", "mopo": "mopo"}
 """Model-based algo -> its ensemble setting (the ``world_model`` config it trains)."""

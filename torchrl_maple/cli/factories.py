@@ -43,9 +43,9 @@ from torchrl_maple.trainers import (
     MapleConfig,
     MapleTrainer,
 )
-from torchrl_maple.trainers.world_model import load_world_model, save_world_model, train_world_model
-from torchrl_maple.trainers.world_model_resume import training_checkpoint_path
 from torchrl_maple.validation import dataset_plan
+from torchrl_maple.world_model.resume import training_checkpoint_path
+from torchrl_maple.world_model.training import load_world_model, save_world_model, train_world_model
 
 __all__ = [
     "make_dataset",

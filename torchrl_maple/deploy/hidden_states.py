@@ -60,7 +60,7 @@ def rollout_contexts(
 
     Args:
         policy: a recurrent :class:`DeployedPolicy`.
-        model: the run's :class:`~torchrl_maple.modules.dynamics.GaussianEnsemble`.
+        model: the run's :class:`~torchrl_maple.world_model.gaussian.GaussianEnsemble`.
         starts: ``[N]`` with ``observation``, ``prev_action`` and the policy's recurrent state
             (``policy_hidden``, e.g. the offline data's, as training rollouts start).
         members: the ``M`` member ids to follow.

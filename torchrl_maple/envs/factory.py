@@ -17,7 +17,7 @@ import numpy as np
 from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.envs.model_env import EnsembleModelEnv
 from torchrl_maple.errors import ArgumentTypeError, ConfigError
-from torchrl_maple.modules.dynamics import GaussianEnsemble
+from torchrl_maple.world_model.gaussian import GaussianEnsemble
 
 
 @functools.lru_cache(maxsize=64)
@@ -135,7 +135,7 @@ def make_model_env(
     _check_arguments(world_model, dataset, batch_size, recurrent_states, action_bounds)
     device = options.get("device", "cpu")
     if isinstance(world_model, (str, os.PathLike)):
-        from torchrl_maple.trainers.world_model_io import load_world_model
+        from torchrl_maple.world_model.file_format import load_world_model
 
         world_model = load_world_model(world_model, dataset, device=device)
     env_id = dataset.env_id

@@ -1,5 +1,5 @@
 """Trainers on TorchRL's ``Trainer``: the offline base, MAPLE/MOPO, their hooks and checkpoints
-(and the world model's training)."""
+(the world model's training is in :mod:`torchrl_maple.world_model`)."""
 
 from torchrl_maple.trainers.base import EpochClock as EpochClock
 from torchrl_maple.trainers.base import OfflineTrainer as OfflineTrainer

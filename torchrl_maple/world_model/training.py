@@ -15,7 +15,7 @@ where the device supports it.
 
 With ``checkpoint=PATH`` the training state is written there every ``checkpoint_seconds`` and
 when training stops, and ``resume=True`` continues from it exactly as an uninterrupted run
-would (:mod:`torchrl_maple.trainers.world_model_resume`).
+would (:mod:`torchrl_maple.world_model.resume`).
 """
 
 from __future__ import annotations
@@ -31,21 +31,21 @@ from tqdm.auto import tqdm
 from torchrl_maple import keys as K
 from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.errors import ConfigError, NonFiniteError
-from torchrl_maple.modules.dynamics import GaussianEnsemble
-from torchrl_maple.objectives.dynamics_loss import DynamicsLoss, dynamics_targets
+from torchrl_maple.io import drop_csv_rows_after
 from torchrl_maple.precision import (
     DEFAULT_PRECISION,
     autocast,
     check_precision,
     resolve_precision,
 )
-from torchrl_maple.trainers.hooks import drop_csv_rows_after
-from torchrl_maple.trainers.world_model_io import (
+from torchrl_maple.world_model.file_format import (
     dataset_fingerprint,
     load_world_model,
     save_world_model,
 )
-from torchrl_maple.trainers.world_model_resume import TrainingCheckpoint
+from torchrl_maple.world_model.gaussian import GaussianEnsemble
+from torchrl_maple.world_model.loss import DynamicsLoss, dynamics_targets
+from torchrl_maple.world_model.resume import TrainingCheckpoint
 
 __all__ = ["holdout_mse", "load_world_model", "save_world_model", "train_world_model"]
 

@@ -22,8 +22,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from torchrl_maple import keys as K
-from torchrl_maple.modules.ensemble import EnsembleLinear, EnsembleMLP
 from torchrl_maple.precision import compute_dtype
+from torchrl_maple.world_model.ensemble import EnsembleLinear, EnsembleMLP
 
 PRED_MEAN = "pred_mean"
 """Key of the ensemble's predicted mean ``[B, E, 1 + obs_dim]`` (TensorDict face)."""

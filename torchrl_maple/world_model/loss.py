@@ -17,7 +17,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
 from torchrl_maple import keys as K
-from torchrl_maple.modules.dynamics import GaussianEnsemble
+from torchrl_maple.world_model.gaussian import GaussianEnsemble
 
 LOGVAR_BOUND_COEF = 0.01
 

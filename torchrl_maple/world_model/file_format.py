@@ -11,7 +11,7 @@ import os
 from torchrl_maple import keys as K
 from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
 from torchrl_maple.errors import CheckpointError, CheckpointNotFoundError, ConfigError
-from torchrl_maple.modules.dynamics import GaussianEnsemble
+from torchrl_maple.world_model.gaussian import GaussianEnsemble
 
 KIND = "world_model"
 """The checkpoint kind of world-model files (:mod:`torchrl_maple.checkpoint`)."""
