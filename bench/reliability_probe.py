@@ -151,9 +151,9 @@ def reader(tmp: Path) -> None:
     logs = root / "walker2d-medium" / "cql" / "seed_0" / "logs" / "a" / "scalars" / "eval"
     logs.mkdir(parents=True)
     (logs / "normalized_score.csv").write_text("abc,def\n")
-    status = ["-m", "torchrl_maple.baselines.status", str(root)]
+    status = ["-m", "torchrl_maple.summaries", "status", str(root)]
     cli(c, "status seed_x1 + csv", status, fine=lambda: True)
-    cli(c, "status strict", [*status, "--strict"], "normalized_score.csv")  # the first found
+    cli(c, "status strict", [*status, "--strict"], "seed_x1")  # the first found
     target = tmp / "a_file"
     target.write_text("x")
     report = ["-m", "torchrl_maple.report", str(root), "--reps", "10", "--out", str(target)]

@@ -95,24 +95,6 @@ CASES = [
     ("offline-hparam-lr", "offline", [D, "algo.hparams.actor_lr=0"], "algo.hparams.actor_lr=0"),
     ("offline-env-mismatch", "offline", [D, "env_id=Hopper-v5"], "{data} [observations]"),
     ("offline-mismatch-bool", "offline", [D, "allow_env_mismatch=2"], "allow_env_mismatch=2"),
-    # recipes/benchmark.py
-    ("bench-tasks-empty", "benchmark", ["tasks=[]"], "tasks=[]"),
-    ("bench-task-unknown", "benchmark", ["tasks=[nope-medium]"], "tasks='nope-medium'"),
-    ("bench-tasks-repeat", "benchmark", ["tasks=[hopper-medium,hopper-medium]"], "tasks=["),
-    ("bench-algo-unknown", "benchmark", ["algos=[bogus]"], "algos=['bogus']"),
-    ("bench-algos-empty", "benchmark", ["algos=[]"], "algos=[]"),
-    ("bench-algos-repeat", "benchmark", ["algos=[iql,iql]"], "algos=['iql', 'iql']"),
-    ("bench-seeds-empty", "benchmark", ["seeds=[]"], "seeds=[]"),
-    ("bench-seeds-repeat", "benchmark", ["seeds=[0,0]"], "seeds=[0, 0]"),
-    ("bench-seeds-negative", "benchmark", ["seeds=[-1]"], "seeds=[-1]"),
-    ("bench-n-jobs", "benchmark", ["n_jobs=0"], "n_jobs=0"),
-    ("bench-threads", "benchmark", ["threads=0"], "threads=0"),
-    ("bench-dataset-size", "benchmark", ["dataset_size=-1"], "dataset_size=-1"),
-    ("bench-report", "benchmark", ["report=maybe"], "report='maybe'"),
-    ("bench-budget", "benchmark", ["budget.updates=-1"], "budget.updates=-1"),
-    ("bench-root-file", "benchmark", ["root={bad}"], "root='{bad}'"),
-    ("bench-dataset-dir", "benchmark", ["dataset_dir={bad}"], "dataset_dir='{bad}'"),
-    ("bench-stage", "benchmark", ["stage=foo"], "stage='foo'"),
     # recipes/evaluate.py
     ("eval-no-run", "evaluate", ["run_dir=null"], "run_dir=None"),
     ("eval-missing-run", "evaluate", ["run_dir={missing}"], "run_dir='{missing}'"),
@@ -346,15 +328,14 @@ FUZZ_BASE = {
     "maple": [D],
     "offline": [D],
     "train_world_model": [D],
-    "benchmark": ["root={empty}/bench"],
     "evaluate": ["run_dir={maple}"],
     "hidden_states": ["run_dir={maple}"],
     "collect": ["out={empty}/c.hdf5"],
     "behavior": ["run_dir={empty}/behavior"],
     "treasure": [],
 }
-FUZZ_SKIP = ("stage", "plan", "job", "logger.", "name", "task", "runs", "suite_envs")
-"""Internal keys, the logger group, names, and lists read only with a suite."""
+FUZZ_SKIP = ("logger.", "name", "task", "runs", "suite_envs")
+"""The logger group, names, and lists read only with a suite."""
 
 
 def _fuzz_cases(fill: dict) -> list:

@@ -10,9 +10,8 @@ import logging
 
 import pytest
 
-from torchrl_maple.baselines import status
 from torchrl_maple.baselines.summary import stopped_summary
-from torchrl_maple.baselines.sweep import Job, execute
+from torchrl_maple.cli.sweep_job import finished_summary
 from torchrl_maple.deploy.table5 import check_cell_protocols, merge_rows
 from torchrl_maple.errors import NonFiniteError, ResultsError
 from torchrl_maple.report import main as report_main
@@ -22,8 +21,10 @@ from torchrl_maple.summaries import (
     folder_seed,
     read_eval_csv,
     read_summary,
+    run_states,
     summary_finished,
 )
+from torchrl_maple.summaries import main as summaries_main
 
 
 def _write(root, task, algo, seed, folder=None, **fields):
@@ -145,24 +146,25 @@ def test_the_status_view_names_bad_folders_and_files_and_never_tracebacks(
 ):
     (root / "hopper-medium" / "bc" / "seed_abc").mkdir()
     log_dir = root / "hopper-medium" / "iql" / "seed_0" / "logs" / "x" / "scalars" / "eval"
-    log_dir.mkdir(parents=True)
+    log_dir.mkdir(parents=True)  # a job with no summary yet: running, or killed (resumed)
     (log_dir / "normalized_score.csv").write_text("1,fast\n")
     damaged = _write(root, "hopper-medium", "cql", 0)
     damaged.write_text('{"task": "hopper-medium", "algo": "cql", "seed": "abc"}')
     with caplog.at_level(logging.WARNING):
-        rows = status.main([str(root)])
+        rows = summaries_main(["status", str(root)])
     out = capsys.readouterr().out
-    assert "seed_abc" in caplog.text and "normalized_score.csv" in caplog.text
+    assert "seed_abc" in caplog.text and "cql/seed_0/summary.json" in caplog.text
     states = {(r["algo"], r["seed"]): r["state"] for r in rows}
     assert states == {
         ("bc", 0): "finished",
         ("bc", 1): "finished",
         ("cql", 0): "invalid",
-        ("iql", 0): "started",
+        ("iql", 0): "running",
     }
-    assert "1 invalid" in out
+    assert "2 finished, 0 stopped, 1 running, 1 invalid" in out
+    assert "hopper-medium/bc/seed_1: finished (last 30.0, best -)" in out
     with pytest.raises(SystemExit) as exit_:
-        status.main([str(root), "--strict"])
+        summaries_main(["status", str(root), "--strict"])
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and "seed_abc" in err and "Traceback" not in err
 
@@ -203,20 +205,13 @@ def test_a_stopped_run_is_listed_apart_rerun_by_the_sweep_and_never_averaged(
     # an older trainer's partial summary (a "stopped" entry, no status) is stopped too
     (d / "summary.json").write_text(json.dumps({**partial, "stopped": "NaN at update 7"}))
     assert not summary_finished(d / "summary.json")
-    # the sweep runs it again (a stand-in recipe that writes a finished summary)
-    script = tmp_path / "recipe.py"
-    script.write_text(
-        "import json, sys\nopen(sys.argv[1], 'w').write(json.dumps({'task': 't', 'algo': 'bc', "
-        "'seed': 2, 'status': 'finished'}))\n"
-    )
-    job = Job(
-        "hopper-medium/bc/seed_2",
-        [str(script), str(d / "summary.json")],
-        str(d),
-        str(d / "summary.json"),
-    )
-    assert not job.finished() and execute(job)["status"] == "done" and job.finished()
-    assert status.job_state(d, "summary.json") == "finished"
+    # the multirun's job runs it again (finished_summary: None), the status view says stopped
+    assert finished_summary(d, algo="bc", seed=2) is None
+    states = {(r["algo"], r["seed"]): r for r in run_states(root)}
+    assert states[("bc", 2)]["state"] == "stopped" and "NaN" in states[("bc", 2)]["reason"]
+    (d / "summary.json").write_text(json.dumps({**summary, "status": "finished"}))
+    assert finished_summary(d, algo="bc", seed=2) is not None
+    assert {r["seed"]: r["state"] for r in run_states(root)}[2] == "finished"
 
 
 class _NoData:

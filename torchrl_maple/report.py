@@ -520,7 +520,7 @@ def write_report(
             root,
             "no summary.json of a finished run (with 'task' and 'algo') under it"
             + (f" ({stopped} stopped)" if stopped else ""),
-            "run the sweep (recipes/benchmark.py root=DIR) or the recipes first",
+            "run the recipes first (a multirun: recipes/maple.py -m ... hydra.sweep.dir=DIR)",
         )
     if not mix_protocols:
         check_protocols(summaries)

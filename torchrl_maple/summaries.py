@@ -1,7 +1,8 @@
 """One validating reader for what runs leave on disk: summaries, evaluation files, run folders.
 
-The report (:mod:`torchrl_maple.report`), the sweep's status view
-(:mod:`torchrl_maple.baselines.status`) and the sweep itself (is a job finished?) read
+The report (:mod:`torchrl_maple.report`), the status view (``python -m
+torchrl_maple.summaries status ROOT``: :func:`run_states`) and a multirun job (is it
+finished?) read
 ``summary.json`` files, evaluation files (``eval/*.json``, the CSV logger's
 ``scalars/eval/*.csv``) and run folders (``<task>/<algo>/seed_<S>``) only through this module.
 A file a hand, a crash or another version damaged (not JSON, not an object, a seed ``"abc"`` or
@@ -300,8 +301,91 @@ def protocol_diffs(items: Iterable[tuple[str, dict]]) -> list[str]:
     return diffs
 
 
+RUN_STATES = ("finished", "stopped", "running", "invalid")
+"""A run folder's state as its ``summary.json`` tells it (:func:`run_states`)."""
+
+
+def run_states(root: str | os.PathLike, *, strict: bool = False) -> list[dict]:
+    """One row per run folder ``root/<task>/<algo>/seed_<S>`` (a hydra multirun's
+    ``hydra.sweep.dir``): ``{task, algo, seed, state, last, best, reason, path}``.
+
+    ``state`` comes from the folder's ``summary.json`` only: ``finished``; ``stopped`` (NaN or
+    an error, with its ``reason``: rerunning the sweep resumes it); ``running`` (no summary yet:
+    the job is in progress, or was killed and rerunning the sweep resumes it); ``invalid`` (a
+    summary that does not read: a warning, or raised with ``strict``). A folder not named
+    ``seed_<int>`` is named in a warning and skipped (raised with ``strict``).
+    """
+    rows = []
+    for run in sorted(p for p in Path(root).glob("*/*/seed_*") if p.is_dir()):
+        try:
+            seed = folder_seed(run)
+        except ResultsError as err:
+            _skip(err, strict, None)
+            continue
+        row = dict(task=run.parent.parent.name, algo=run.parent.name, seed=seed, state="running")
+        row.update(last=None, best=None, reason=None, path=str(run))
+        path = run / "summary.json"
+        if path.is_file():
+            try:
+                data = read_json_object(path)
+                summary = check_summary(data, path) or data  # no task/algo: a trainer's own
+                status, reason = _status(path, summary)
+            except ResultsError as err:
+                _skip(err, strict, None)
+                status, reason, summary = "invalid", None, {}
+            row.update(state=status, reason=reason)
+            row.update(last=summary.get("last_normalized_score"))
+            row.update(best=summary.get("best_normalized_score"))
+        rows.append(row)
+    return rows
+
+
+def format_states(rows: list[dict]) -> str:
+    """The status view's text: one line per run, then the count of each state."""
+
+    def score(value) -> str:
+        return "-" if value is None else f"{value:.1f}"
+
+    lines = []
+    for r in rows:
+        line = f"{r['task']}/{r['algo']}/seed_{r['seed']}: {r['state']}"
+        if r["state"] == "finished":
+            line += f" (last {score(r['last'])}, best {score(r['best'])})"
+        elif r["reason"]:
+            line += f" ({r['reason']})"
+        lines.append(line)
+    counts = [f"{sum(r['state'] == s for r in rows)} {s}" for s in RUN_STATES]
+    lines.append(", ".join(counts) if rows else "no run folders <task>/<algo>/seed_<S>")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    """``python -m torchrl_maple.summaries status ROOT [--strict]``: where a sweep stands."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m torchrl_maple.summaries", description="where a sweep's runs stand"
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    status = sub.add_parser("status", help="finished/stopped/running/invalid per run folder")
+    status.add_argument("root", help="the sweep's hydra.sweep.dir")
+    status.add_argument("--strict", action="store_true", help="refuse a malformed file")
+    args = parser.parse_args(argv)
+    if not Path(args.root).is_dir():
+        parser.error(f"{args.root}: no such folder")
+    try:
+        rows = run_states(args.root, strict=args.strict)
+    except ResultsError as err:  # one line, exit status 2
+        parser.error(str(err))
+    print(format_states(rows))
+    return rows
+
+
 __all__ = [
     "PROTOCOL_KEYS",
+    "RUN_STATES",
+    "format_states",
+    "run_states",
     "protocol_diffs",
     "run_protocol",
     "check_summary",
@@ -314,3 +398,7 @@ __all__ = [
     "run_key",
     "summary_finished",
 ]
+
+
+if __name__ == "__main__":
+    main()

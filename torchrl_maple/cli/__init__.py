@@ -9,7 +9,6 @@ from torchrl_maple.cli.app import recipe, recipe_groups
 from torchrl_maple.cli.budgets import apply_budget
 from torchrl_maple.cli.checks import (
     check_behavior,
-    check_benchmark,
     check_collect,
     check_demo_args,
     check_evaluate,
@@ -23,8 +22,6 @@ from torchrl_maple.cli.checks import (
 from torchrl_maple.cli.errors import user_errors
 from torchrl_maple.cli.factories import (
     make_dataset,
-    make_env,
-    make_loss,
     make_trainer,
     make_world_model,
     resolve_env_id,
@@ -37,7 +34,6 @@ __all__ = [
     "recipe_groups",
     "apply_budget",
     "check_behavior",
-    "check_benchmark",
     "check_collect",
     "check_demo_args",
     "check_evaluate",
@@ -49,8 +45,6 @@ __all__ = [
     "load_run",
     "user_errors",
     "make_dataset",
-    "make_loss",
-    "make_env",
     "make_trainer",
     "make_world_model",
     "resolve_env_id",

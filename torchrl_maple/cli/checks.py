@@ -35,7 +35,6 @@ from torchrl_maple.validation import (
 
 __all__ = [
     "check_behavior",
-    "check_benchmark",
     "check_collect",
     "check_dataset_config",
     "check_demo_args",
@@ -120,23 +119,6 @@ def check_offline(cfg: DictConfig) -> None:
     positive_int("eval_max_steps", plain.get("eval_max_steps"), optional=True)
     algo = plain.get("algo") or {}
     check_hparams(str(algo.get("name")), algo.get("hparams") or {})
-
-
-def check_benchmark(cfg: DictConfig) -> None:
-    """``recipes/benchmark.py``: the sweep (tasks, algos, seeds), launcher jobs, dataset size."""
-    from torchrl_maple.baselines.sweep import check_sweep
-
-    plain = _plain(cfg)
-    check_sweep(plain.get("tasks"), plain.get("algos"), plain.get("seeds"))
-    positive_int("n_jobs", plain.get("n_jobs"))
-    positive_int("threads", plain.get("threads"))
-    positive_int("dataset_size", plain.get("dataset_size"), optional=True)
-    check_seed("dataset_seed", plain.get("dataset_seed"))
-    check_bool("report", plain.get("report"))
-    root = plain.get("root")
-    if not isinstance(root, str) or not root or Path(root).is_file():
-        raise ConfigError("root", root, "must be a folder for the sweep", "root=outputs/benchmark")
-    _not_a_file("dataset_dir", plain.get("dataset_dir"))
 
 
 def check_evaluate(cfg: DictConfig) -> None:

@@ -9,7 +9,7 @@
 name: cpu
 updates: null           # N: every algorithm runs N gradient steps (MAPLE/MOPO: epochs x steps)
 eval_episodes: null     # K: every algorithm's episodes per evaluation
-dataset_size: 200000    # transitions per dataset recipes/benchmark.py collects
+dataset_size: 200000    # transitions per dataset the budget was made for (recipes/collect.py size=)
 algos:
   default: {updates: 50000, eval_every: 5000, eval_episodes: 10}
   cql: {updates: 20000, eval_every: 2500, eval_episodes: 10}
