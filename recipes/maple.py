@@ -32,6 +32,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.baselines import benchmark_summary
 from torchrl_maple.baselines.summary import eval_protocol, write_stopped_summary
+from torchrl_maple.checkpoint import check_resume_dir, check_resume_has_checkpoint
 from torchrl_maple.cli import (
     apply_budget,
     check_world_model_run,
@@ -44,16 +45,12 @@ from torchrl_maple.cli import (
     resolve_task,
 )
 from torchrl_maple.cli.factories import run_config as checkpoint_config
+from torchrl_maple.data.checks import check_dataset_env
 from torchrl_maple.io import atomic_write_json
 from torchrl_maple.modules.actor_critic import make_log_std_head
 from torchrl_maple.precision import DEFAULT_PRECISION, resolve_precision
-from torchrl_maple.validation import (
-    check_dataset_env,
-    check_maple_config,
-    check_resume_dir,
-    check_resume_has_checkpoint,
-    check_world_model_file,
-)
+from torchrl_maple.validation import check_maple_config
+from torchrl_maple.world_model.file_format import check_world_model_file
 from torchrl_maple.world_model.resume import training_checkpoint_path
 
 

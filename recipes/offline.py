@@ -35,6 +35,7 @@ from torchrl_maple.baselines import (
     resolve_budget,
 )
 from torchrl_maple.baselines.summary import eval_protocol, write_stopped_summary
+from torchrl_maple.checkpoint import check_resume_dir, check_resume_has_checkpoint
 from torchrl_maple.cli import (
     check_offline,
     make_dataset,
@@ -43,14 +44,10 @@ from torchrl_maple.cli import (
     resolve_env_id,
     resolve_task,
 )
+from torchrl_maple.data.checks import check_dataset_env
 from torchrl_maple.envs import env_action_bounds
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
-from torchrl_maple.validation import (
-    check_dataset_env,
-    check_resume_dir,
-    check_resume_has_checkpoint,
-)
 
 log = logging.getLogger(__name__)
 
@@ -103,7 +100,7 @@ def offline_config(cfg: DictConfig, budget: dict) -> OfflineConfig:
 def run_config(cfg: DictConfig, env_id: str, dataset, budget: dict) -> dict:
     """What a checkpoint of this run keeps and a resume must match: the resolved config with
     the env and dataset actually used, the resolved budget and the effective batch size and
-    step limit (:func:`~torchrl_maple.validation.check_resume_config`)."""
+    step limit (:func:`~torchrl_maple.checkpoint.check_resume_config`)."""
     config = OmegaConf.to_container(cfg, resolve=True)
     schedule = offline_config(cfg, budget)
     config.update(

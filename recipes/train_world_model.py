@@ -33,13 +33,11 @@ from torchrl_maple.cli import (
     make_world_model,
     recipe,
 )
+from torchrl_maple.data.checks import check_dataset_size
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
-from torchrl_maple.validation import (
-    check_dataset_size,
-    check_world_model_config,
-    check_world_model_file,
-)
+from torchrl_maple.validation import check_world_model_config
+from torchrl_maple.world_model.file_format import check_world_model_file
 from torchrl_maple.world_model.resume import training_checkpoint_path
 
 

@@ -341,7 +341,7 @@ FUZZ_SKIP = ("logger.", "name", "task", "runs", "suite_envs")
 def _fuzz_cases(fill: dict) -> list:
     """``key=abc`` for every numeric, boolean or list key of every recipe, ``key=nan`` for
     every numeric one: each must be rejected."""
-    from torchrl_maple.validation import flatten_config
+    from torchrl_maple.checkpoint import flatten_config
 
     cases = []
     for name, base in FUZZ_BASE.items():

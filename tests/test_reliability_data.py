@@ -19,6 +19,7 @@ from torchrl_maple import keys as K
 from torchrl_maple.behavior.manifest import SNAPSHOT_DIR, load_manifest
 from torchrl_maple.behavior.policy import SnapshotPolicy
 from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl
+from torchrl_maple.data.checks import check_dataset_env, check_dataset_size, dataset_plan
 from torchrl_maple.errors import (
     CheckpointError,
     CheckpointNotFoundError,
@@ -29,11 +30,8 @@ from torchrl_maple.errors import (
 from torchrl_maple.io import atomic_torch_save, atomic_write_json, load_torch_file, to_strict_json
 from torchrl_maple.validation import (
     check_algo_config,
-    check_dataset_env,
-    check_dataset_size,
     check_trainer_config,
     check_world_model_config,
-    dataset_plan,
 )
 from torchrl_maple.world_model.file_format import dataset_fingerprint
 from torchrl_maple.world_model.training import load_world_model, save_world_model

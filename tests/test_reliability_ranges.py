@@ -21,8 +21,9 @@ from torchrl_maple.envs.perturb import (
     register_perturbed_env,
 )
 from torchrl_maple.errors import ConfigError
+from torchrl_maple.ranges import positive_int
 from torchrl_maple.settings import check_seed
-from torchrl_maple.validation import check_trainer_config, check_world_model_config, positive_int
+from torchrl_maple.validation import check_trainer_config, check_world_model_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

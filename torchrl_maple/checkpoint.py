@@ -15,14 +15,21 @@ is read with ``torch.load(weights_only=True)`` (no code in a file runs), and a f
 missing, empty, truncated, text, bit-flipped, holds arbitrary objects or is of another kind
 raises one :class:`~torchrl_maple.errors.CheckpointError` naming it. The state must therefore
 be plain data: tensors, containers, numbers, strings, plain NumPy arrays.
+
+A trainer's latest checkpoint is ``LATEST`` in its checkpoint directory
+(:func:`latest_checkpoint`). Resuming is strict: :func:`check_resume_config` refuses a config
+that differs from the one the checkpoint was written with, except in ``RESUME_SAFE_KEYS``;
+:func:`check_resume_dir` checks a directory's checkpoint before any work and
+:func:`check_resume_has_checkpoint` refuses ``resume=true`` with nothing to resume.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
-from torchrl_maple.errors import CheckpointError
+from torchrl_maple.errors import CheckpointError, ConfigError
 from torchrl_maple.io import atomic_torch_save, load_torch_file, plain_data
 
 FORMAT = "torchrl_maple.checkpoint/1"
@@ -35,7 +42,20 @@ LEGACY_BEHAVIOR_KEYS = {"env_id", "step", "loss", "optimizers", "buffer", "rng"}
 """A behaviour-SAC checkpoint written before the unified format had no ``format`` key."""
 
 
-__all__ = ["FORMAT", "CheckpointError", "load_checkpoint", "save_checkpoint"]
+__all__ = [
+    "FORMAT",
+    "LATEST",
+    "RESUME_SAFE_KEYS",
+    "CheckpointError",
+    "check_resume_config",
+    "check_resume_dir",
+    "check_resume_has_checkpoint",
+    "config_diffs",
+    "flatten_config",
+    "latest_checkpoint",
+    "load_checkpoint",
+    "save_checkpoint",
+]
 _FIX = "pass a file written by a torchrl_maple trainer, or start without resume"
 
 
@@ -74,3 +94,117 @@ def load_checkpoint(path: str | os.PathLike, kind: str | tuple[str, ...] | None 
             "pass the file this trainer wrote",
         )
     return payload
+
+
+LATEST = "checkpoint.pt"
+"""The file name of a trainer's latest checkpoint in its checkpoint directory."""
+
+
+def latest_checkpoint(directory: str) -> str | None:
+    """The latest checkpoint file in ``directory``, or ``None``."""
+    path = os.path.join(os.fspath(directory), LATEST)
+    return path if os.path.isfile(path) else None
+
+
+# --------------------------------------------------------------------------- resume checks
+RESUME_SAFE_KEYS = (
+    "progress",
+    "logger",
+    "resume",
+    "threads",
+    "checkpoint_dir",
+    "trainer.checkpoint_every",
+    "world_model.checkpoint_seconds",
+    "allow_env_mismatch",
+)
+"""Config entries (and sections) a resume may change: they cannot change the result."""
+
+
+def flatten_config(cfg: Mapping, prefix: str = "") -> dict:
+    """``{"trainer": {"lr": 1}} -> {"trainer.lr": 1}`` (lists stay values)."""
+    flat = {}
+    for key, value in cfg.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            flat.update(flatten_config(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def config_diffs(saved: Mapping, new: Mapping, skip=lambda key: False) -> list[str]:
+    """``"key: old -> new"`` for each key (of flat mappings) whose values differ, sorted, except
+    the keys ``skip`` accepts; a key missing on one side reads ``<unset>``."""
+    return [
+        f"{key}: {saved.get(key, '<unset>')!r} -> {new.get(key, '<unset>')!r}"
+        for key in sorted(set(saved) | set(new))
+        if not skip(key) and saved.get(key) != new.get(key)
+    ]
+
+
+def check_resume_config(
+    saved: Mapping | None,
+    new: Mapping,
+    *,
+    checkpoint_epoch: int,
+    epochs_key: str = "trainer.epochs",
+    safe: tuple[str, ...] = RESUME_SAFE_KEYS,
+    path: object = "checkpoint",
+) -> None:
+    """Refuse a resume whose config differs from the checkpoint's, except in ``safe`` entries
+    and a number of epochs (``epochs_key``) of at least the checkpoint's epoch.
+
+    Raises:
+        ConfigError: naming every differing key with both values.
+    """
+    if saved is None:
+        return
+    old, cur = flatten_config(saved), flatten_config(new)
+
+    def is_safe(key: str) -> bool:
+        return key == epochs_key or any(key == s or key.startswith(s + ".") for s in safe)
+
+    diffs = config_diffs(old, cur, skip=is_safe)
+    epochs = cur.get(epochs_key)
+    if epochs is not None and epochs < checkpoint_epoch:
+        diffs.append(f"{epochs_key}: {epochs} is below the checkpoint's epoch {checkpoint_epoch}")
+    if diffs:
+        raise ConfigError(
+            "resume",
+            True,
+            f"the config differs from the one {path} was written with, in " + "; ".join(diffs),
+            "resume with the saved config (drop those overrides), or start a new run in "
+            "another directory; only "
+            + ", ".join((*safe, "a larger " + epochs_key))
+            + " may change",
+        )
+
+
+def check_resume_dir(directory, config: Mapping, kind: str | None = None) -> int | None:
+    """Before any work: if ``directory`` holds a trainer checkpoint (of ``kind``), its checksum
+    is intact and ``config`` may resume it (:func:`check_resume_config`). Returns its epoch, or
+    ``None`` when there is no checkpoint yet."""
+    path = latest_checkpoint(directory)
+    if path is None:
+        return None
+    state = load_checkpoint(path, kind)
+    epoch = int(state["epoch"])
+    check_resume_config(state.get("run_config"), config, checkpoint_epoch=epoch, path=path)
+    return epoch
+
+
+def check_resume_has_checkpoint(resume, run_dir, candidates) -> None:
+    """``resume=true`` needs something to resume: one of ``candidates`` (paths) must exist.
+
+    Raises:
+        ConfigError: naming the run directory, the files looked for and the fix.
+    """
+    if not resume or any(os.path.isfile(p) for p in candidates):
+        return
+    names = ", ".join(str(p) for p in candidates)
+    raise ConfigError(
+        "resume",
+        True,
+        f"nothing to resume in {run_dir}: none of {names} exists",
+        "pass hydra.run.dir=<the killed run's directory>, or drop resume=true to start a new run",
+    )

@@ -41,8 +41,8 @@ from pathlib import Path
 import numpy as np
 
 from torchrl_maple.errors import MapleError, ResultsError, ResultsNotFoundError
+from torchrl_maple.ranges import positive_int
 from torchrl_maple.summaries import find_summaries, protocol_diffs, run_protocol
-from torchrl_maple.validation import positive_int
 
 log = logging.getLogger(__name__)
 

@@ -5,8 +5,8 @@ A recipe's ``seed``, ``threads``, ``device``, ``precision`` and on/off switches 
 there in a raw traceback, after the dataset was read or the world model trained. These
 functions raise :class:`~torchrl_maple.errors.ConfigError` first, each naming the key, its value
 and what to write instead. Lists of counts (``seeds``, ``pca_steps``) and names (``tasks``,
-``algos``) are checked with :func:`~torchrl_maple.validation.int_list` and
-:func:`~torchrl_maple.validation.name_list`.
+``algos``) are checked with :func:`~torchrl_maple.ranges.int_list` and
+:func:`~torchrl_maple.ranges.name_list`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from torchrl_maple.errors import ConfigError
-from torchrl_maple.validation import _is_int, int_list, name_list, one_of, positive_int
+from torchrl_maple.ranges import _is_int, int_list, name_list, one_of, positive_int
 
 __all__ = [
     "check_bool",

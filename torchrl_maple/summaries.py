@@ -28,7 +28,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from torchrl_maple.errors import ResultsError
-from torchrl_maple.validation import is_finite_number
+from torchrl_maple.ranges import is_finite_number
 
 log = logging.getLogger(__name__)
 

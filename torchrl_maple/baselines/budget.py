@@ -18,7 +18,7 @@ import re
 from collections.abc import Mapping
 
 from torchrl_maple.errors import ConfigError
-from torchrl_maple.validation import upper_bound
+from torchrl_maple.ranges import upper_bound
 
 PER_ALGO_KEYS = (
     "updates",

@@ -29,8 +29,8 @@ from torchrl_maple.baselines.losses import Baseline
 from torchrl_maple.baselines.rewards import normalized_rewards, reward_scale
 from torchrl_maple.data import OfflineDataset, dataset_reference, make_transition_buffer
 from torchrl_maple.evaluation import gym_env_factory
+from torchrl_maple.ranges import positive_int
 from torchrl_maple.trainers import Checkpointing, Evaluation, LogMetrics, OfflineTrainer
-from torchrl_maple.validation import positive_int
 
 BATCH_KEYS = (
     K.OBSERVATION,

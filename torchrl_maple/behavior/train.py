@@ -27,11 +27,10 @@ from torchrl_maple import keys as K
 from torchrl_maple.behavior.agent import make_sac, sac_update
 from torchrl_maple.behavior.manifest import EVALS
 from torchrl_maple.behavior.policy import save_snapshot, squashed_action
-from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
+from torchrl_maple.checkpoint import check_resume_config, load_checkpoint, save_checkpoint
 from torchrl_maple.errors import CheckpointError, ConfigError
 from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
 from torchrl_maple.io import atomic_write_json
-from torchrl_maple.validation import check_resume_config
 
 log = logging.getLogger(__name__)
 CHECKPOINT = "checkpoint.pt"

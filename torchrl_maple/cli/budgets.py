@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_maple.baselines import BASELINES, maple_schedule, resolve_budget
 from torchrl_maple.baselines.budget import check_budget, check_count
 from torchrl_maple.errors import ConfigError
-from torchrl_maple.validation import positive_int
+from torchrl_maple.ranges import positive_int
 
 __all__ = ["apply_budget"]
 

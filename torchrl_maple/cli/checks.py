@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_maple.data.checks import check_dataset_size
 from torchrl_maple.errors import ConfigError, UnknownNameError
+from torchrl_maple.ranges import layer_widths, number_in, one_of, positive_int
 from torchrl_maple.settings import (
     check_bool,
     check_precision_setting,
@@ -24,13 +26,6 @@ from torchrl_maple.settings import (
     check_seed,
     int_list,
     name_list,
-)
-from torchrl_maple.validation import (
-    check_dataset_size,
-    layer_widths,
-    number_in,
-    one_of,
-    positive_int,
 )
 
 __all__ = [

@@ -21,6 +21,7 @@ from torchrl_maple.data import (
     read_d4rl,
     resolve_gym_id,
 )
+from torchrl_maple.data.checks import dataset_plan
 from torchrl_maple.data.minari_io import MINARI_PREFIX, read_minari
 from torchrl_maple.envs import env_action_bounds, make_model_env
 from torchrl_maple.envs.oracle_env import MujocoOracle, make_oracle_env
@@ -43,7 +44,6 @@ from torchrl_maple.trainers import (
     MapleConfig,
     MapleTrainer,
 )
-from torchrl_maple.validation import dataset_plan
 from torchrl_maple.world_model.resume import training_checkpoint_path
 from torchrl_maple.world_model.training import load_world_model, save_world_model, train_world_model
 
@@ -60,7 +60,7 @@ log = logging.getLogger(__name__)
 
 def make_dataset(cfg: DictConfig, out_dir: Path) -> OfflineDataset:
     """Read ``cfg.path``; collect uniform-random data first only when asked
-    (:func:`~torchrl_maple.validation.dataset_plan`: ``cfg.generate=true`` for a path the user
+    (:func:`~torchrl_maple.data.checks.dataset_plan`: ``cfg.generate=true`` for a path the user
     gave, never over an existing file; ``cfg.generate_env`` without a path: into ``out_dir``).
     A Minari dataset: ``cfg.path=minari:<id or folder>`` or ``cfg.id`` (``dataset=minari``)."""
     source = minari_source(cfg)
@@ -178,7 +178,7 @@ def log_precision(precision: str, device, what: str) -> str:
 
 def resolve_env_id(cfg: DictConfig, dataset: OfflineDataset) -> str:
     """The env to deploy in: ``cfg.env_id``, else ``cfg.dataset.env_id`` (both explicit: they win
-    over the file, and :func:`~torchrl_maple.validation.check_dataset_env` then refuses a file
+    over the file, and :func:`~torchrl_maple.data.checks.check_dataset_env` then refuses a file
     whose shapes or metadata do not fit them), else the dataset's metadata, else the task's,
     else a clear error."""
     explicit = cfg.get("env_id") or cfg.dataset.get("env_id")

@@ -27,9 +27,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig, open_dict
 
+from torchrl_maple.checkpoint import LATEST
 from torchrl_maple.errors import ResultsError
 from torchrl_maple.summaries import read_json_object
-from torchrl_maple.trainers.checkpoint import LATEST
 from torchrl_maple.world_model.resume import FILENAME as TRAINING_CHECKPOINT
 
 __all__ = ["SWEEP_RECIPES", "finished_summary", "prepare_sweep_job", "sweep_subdir"]

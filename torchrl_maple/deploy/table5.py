@@ -25,8 +25,8 @@ from torchrl_maple.data import env_family
 from torchrl_maple.deploy.evaluate import evaluate_deployed
 from torchrl_maple.deploy.policy import load_policy
 from torchrl_maple.errors import ResultsError, ResultsNotFoundError
+from torchrl_maple.ranges import is_finite_number
 from torchrl_maple.summaries import protocol_diffs, read_summary
-from torchrl_maple.validation import is_finite_number
 
 TABLE5_CASES: list[tuple[str, str, float]] = [
     ("walker2d", "mass", 0.5),

@@ -30,7 +30,7 @@ from torchrl_maple.data.stats import DatasetStats
 from torchrl_maple.envs.termination import get_termination
 from torchrl_maple.modules.mixed_precision import mixed_precision_policy
 from torchrl_maple.precision import DEFAULT_PRECISION, check_precision
-from torchrl_maple.validation import check_interval
+from torchrl_maple.ranges import check_interval
 from torchrl_maple.world_model.gaussian import GaussianEnsemble
 
 

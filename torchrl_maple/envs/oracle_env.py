@@ -38,7 +38,7 @@ from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.data.stats import DatasetStats
 from torchrl_maple.envs.model_env import EnsembleModelEnv, _as_size, default_clip_bounds
 from torchrl_maple.errors import ConfigError
-from torchrl_maple.validation import check_interval
+from torchrl_maple.ranges import check_interval
 
 ORACLE_FAMILIES = ("halfcheetah", "hopper", "walker2d")
 """The env families whose state and reward the oracle rebuilds from an observation."""

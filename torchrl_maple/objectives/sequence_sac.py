@@ -50,7 +50,7 @@ from torchrl_maple.precision import (
     check_precision,
     resolve_precision,
 )
-from torchrl_maple.validation import check_interval
+from torchrl_maple.ranges import check_interval
 
 
 def sequence_contexts(extractor: ContextExtractor, steps: TensorDictBase, keys=None) -> tuple:

@@ -13,8 +13,6 @@ import os
 
 from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
 
-LATEST = "checkpoint.pt"
-
 
 def save_trainer(trainer, path: str, extra: dict | None = None) -> str:
     """Write ``trainer.checkpoint_state()`` (+ ``extra``) to ``path`` atomically."""
@@ -28,9 +26,3 @@ def load_trainer(trainer, path: str) -> dict:
     state = load_checkpoint(path, trainer.kind)
     trainer.restore(state, path)
     return state
-
-
-def latest_checkpoint(directory: str) -> str | None:
-    """The latest checkpoint file in ``directory``, or ``None``."""
-    path = os.path.join(os.fspath(directory), LATEST)
-    return path if os.path.isfile(path) else None

@@ -22,11 +22,10 @@ from collections.abc import Callable
 
 from torchrl.trainers.trainers import TrainerHookBase
 
-from torchrl_maple.checkpoint import load_checkpoint
+from torchrl_maple.checkpoint import LATEST, check_resume_config, latest_checkpoint, load_checkpoint
 from torchrl_maple.evaluation import evaluate, make_eval_env
 from torchrl_maple.io import drop_csv_rows_after, remove_stale_tmp
-from torchrl_maple.trainers.checkpoint import LATEST, latest_checkpoint, load_trainer, save_trainer
-from torchrl_maple.validation import check_resume_config
+from torchrl_maple.trainers.checkpoint import load_trainer, save_trainer
 
 log = logging.getLogger(__name__)
 
@@ -189,7 +188,7 @@ class Checkpointing(TrainerHookBase):
     A resume refuses a config (``config``, and the trainer's own ``config`` entry) that differs
     from the checkpoint's, except entries that cannot change the result (``progress``, the
     logger, a larger number of epochs, ...:
-    :data:`~torchrl_maple.validation.RESUME_SAFE_KEYS`); it logs "resumed from epoch N",
+    :data:`~torchrl_maple.checkpoint.RESUME_SAFE_KEYS`); it logs "resumed from epoch N",
     removes the temporary files left by a killed writer and rewinds the registered modules with
     a ``rewind(epoch)`` method (the CSV logs), so that no epoch is logged twice.
 

@@ -31,8 +31,8 @@ from torchrl_maple.data.d4rl_io import OfflineDataset
 from torchrl_maple.envs.model_env import add_valid_mask
 from torchrl_maple.modules.mixed_precision import mixed_precision_policy
 from torchrl_maple.objectives.sequence_sac import SequenceSACLoss
+from torchrl_maple.ranges import number_in, positive_int
 from torchrl_maple.trainers.base import OfflineTrainer
-from torchrl_maple.validation import number_in, positive_int
 from torchrl_maple.world_model.training import make_adam
 
 STEP_KEYS = (

@@ -11,6 +11,7 @@
 
 from torchrl_maple.world_model.ensemble import EnsembleLinear, EnsembleMLP
 from torchrl_maple.world_model.file_format import (
+    check_world_model_file,
     dataset_fingerprint,
     load_world_model,
     read_world_model_file,
@@ -31,6 +32,7 @@ __all__ = [
     "EnsembleMLP",
     "GaussianEnsemble",
     "TrainingCheckpoint",
+    "check_world_model_file",
     "dataset_fingerprint",
     "default_num_elites",
     "dynamics_targets",

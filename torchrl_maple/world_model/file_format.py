@@ -134,3 +134,21 @@ def _check_dataset(path, cfg, fingerprint, dataset, strict) -> None:
                 "strict_fingerprint", True, msg, "pass strict_fingerprint=False to use it anyway"
             )
         log.warning(msg)
+
+
+def check_world_model_file(path, dataset=None) -> dict:
+    """A world model to load: exists, readable, checksum intact, and (with ``dataset``) fits
+    its dims. Returns the file's payload."""
+    payload = read_world_model_file(path)
+    cfg = payload["model_config"]
+    if dataset is not None and (dataset.observation_dim, dataset.action_dim) != (
+        cfg["obs_dim"],
+        cfg["act_dim"],
+    ):
+        raise CheckpointError(
+            path,
+            f"world model has obs_dim={cfg['obs_dim']}, act_dim={cfg['act_dim']}, the dataset "
+            f"obs_dim={dataset.observation_dim}, act_dim={dataset.action_dim}",
+            "train a world model on this dataset (leave world_model.path null)",
+        )
+    return payload

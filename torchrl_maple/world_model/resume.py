@@ -22,9 +22,8 @@ from pathlib import Path
 
 import torch
 
-from torchrl_maple.checkpoint import load_checkpoint, save_checkpoint
+from torchrl_maple.checkpoint import config_diffs, load_checkpoint, save_checkpoint
 from torchrl_maple.errors import ConfigError
-from torchrl_maple.validation import config_diffs
 
 KIND = "world_model_training"
 """The checkpoint kind of a world model's training state (:mod:`torchrl_maple.checkpoint`)."""
