@@ -64,6 +64,7 @@ nav:
       - Deviations from the paper: deviations.md
       - Reliability: reliability.md
       - Minari datasets: minari.md
+      - Package layers: layers.md
   - Results:
       - results/index.md
       - cpu budget suite: results/cpu_budget/README.md
