@@ -83,15 +83,15 @@ def _n_seeds(out: Path) -> str | None:
 
 def ranges(tmp: Path) -> None:
     from torchrl_maple.baselines.budget import check_count
+    from torchrl_maple.configs import MapleTrainerConfig, WorldModelTrainingConfig
+    from torchrl_maple.configs.run import check_seed
     from torchrl_maple.envs.perturb import parse_perturbation, register_perturbed_env
     from torchrl_maple.report import write_report
-    from torchrl_maple.settings import check_seed
-    from torchrl_maple.validation import check_trainer_config, check_world_model_config
 
     c = "ranges"
-    lib(c, "trainer batch 2**20", lambda: check_trainer_config({"batch_size": 2**20}), "65536")
-    lib(c, "rollout batch 1e8", lambda: check_trainer_config({"rollout_batch_size": 10**8}))
-    lib(c, "members 5000", lambda: check_world_model_config({"num_members": 5000}), "1000")
+    lib(c, "trainer batch 2**20", lambda: MapleTrainerConfig(batch_size=2**20), "65536")
+    lib(c, "rollout batch 1e8", lambda: MapleTrainerConfig(rollout_batch_size=10**8))
+    lib(c, "members 5000", lambda: WorldModelTrainingConfig(num_members=5000), "1000")
     lib(c, "budget episodes 5e3", lambda: check_count("budget.eval_episodes", 5e3), "1000")
     lib(c, "budget batch 2.5", lambda: check_count("budget.algos.x.batch_size", 2.5))
     for spec in ("friction:250", "mass:0.001", "gravity:nan", "gravity:-0", "mass:1e400"):

@@ -23,6 +23,7 @@ learning curve, the task, H and lambda used, the resolved config, ``status`` and
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -45,35 +46,41 @@ from torchrl_maple.cli import (
     resolve_task,
 )
 from torchrl_maple.cli.factories import run_config as checkpoint_config
+from torchrl_maple.configs import MapleConfigs, ModelEnvConfig, maple_configs
 from torchrl_maple.data.checks import check_dataset_env
 from torchrl_maple.io import atomic_write_json
-from torchrl_maple.modules.actor_critic import make_log_std_head
-from torchrl_maple.precision import DEFAULT_PRECISION, resolve_precision
-from torchrl_maple.validation import check_maple_config
+from torchrl_maple.precision import resolve_precision
 from torchrl_maple.world_model.file_format import check_world_model_file
 from torchrl_maple.world_model.resume import training_checkpoint_path
 
 
-def validate_run(cfg: DictConfig) -> None:
-    """Everything that needs no dataset, before any collection or training: the whole config
-    and a world model to load (readable, checksum)."""
-    check_maple_config(OmegaConf.to_container(cfg, resolve=True))
-    make_log_std_head(cfg.algo.get("log_std_head"))  # a known actor head
-    if cfg.world_model.get("path"):
-        check_world_model_file(cfg.world_model.path)
+def validate_run(cfg: DictConfig) -> MapleConfigs:
+    """Everything that needs no dataset, before any collection or training: the typed configs
+    of the whole config (each checks its values) and a world model to load (readable,
+    checksum). Returns the configs."""
+    parts = maple_configs(OmegaConf.to_container(cfg, resolve=True))
+    if parts.world_model.path:
+        check_world_model_file(parts.world_model.path)
+    return parts
 
 
-def validate_data(cfg: DictConfig, dataset, env_id: str, out: Path) -> None:
+def validate_data(
+    cfg: DictConfig, parts: MapleConfigs, dataset, env_id: str, out: Path
+) -> MapleConfigs:
     """Once the dataset is read and the task resolved, before any training: the dataset against
     the env and the config (termination rule, size, world model dims) and, on resume, the
-    checkpoint (checksum) and its config against this one."""
+    checkpoint (checksum) and its config against this one. Returns the configs with the model
+    env's H and lambda of the task (read here, once)."""
     check_dataset_env(dataset, env_id, allow_env_mismatch=bool(cfg.get("allow_env_mismatch")))
     run_config = checkpoint_config(cfg, env_id, dataset)  # as make_trainer's checkpoints keep it
-    check_maple_config(run_config, env_id=env_id, n_transitions=len(dataset))
-    if cfg.world_model.get("path"):
-        check_world_model_file(cfg.world_model.path, dataset)
-    if cfg.get("resume"):
+    parts = parts._replace(model_env=ModelEnvConfig.from_config(run_config))
+    parts.model_env.check_termination(env_id)
+    parts.world_model.check_dataset(len(dataset))
+    if parts.world_model.path:
+        check_world_model_file(parts.world_model.path, dataset)
+    if parts.settings.resume:
         check_resume_dir(cfg.get("checkpoint_dir") or out / "checkpoints", run_config, "maple")
+    return parts
 
 
 @recipe("maple", extra_groups=("experiment",))
@@ -83,33 +90,34 @@ def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     t0 = time.perf_counter()
-    validate_run(cfg)
+    configs = validate_run(cfg)
     checkpoints = Path(cfg.get("checkpoint_dir") or out / "checkpoints")
     resumable = [
         checkpoints / "checkpoint.pt",
         training_checkpoint_path(out),
         out / "world_model.pt",
     ]
-    check_resume_has_checkpoint(cfg.get("resume"), out, resumable)  # before the dataset is read
+    # before the dataset is read
+    check_resume_has_checkpoint(configs.settings.resume, out, resumable)
     dataset = make_dataset(cfg.dataset, out)
     env_id = resolve_env_id(cfg, dataset)
     task = resolve_task(cfg, dataset, env_id)
-    validate_data(cfg, dataset, env_id, out)
+    configs = validate_data(cfg, configs, dataset, env_id, out)
     fields = dict(
         algo=cfg.algo.name,
-        seed=int(cfg.seed),
+        seed=configs.settings.seed,
         budget=cfg.budget.name if cfg.get("budget") is not None else None,
         env_id=env_id,
         dataset=dataset,
         task=task,
-        steps_per_epoch=int(cfg.trainer.steps_per_epoch),
+        steps_per_epoch=configs.trainer.steps_per_epoch,
         protocol=eval_protocol(
-            episodes=int(cfg.trainer.eval_episodes), max_steps=cfg.trainer.get("eval_max_steps")
+            episodes=configs.trainer.eval_episodes, max_steps=configs.trainer.eval_max_steps
         ),
     )
     parts: dict = {}
     try:
-        summary = train_run(cfg, dataset, env_id, out, t0, parts)
+        summary = train_run(cfg, configs, dataset, env_id, out, t0, parts)
     except Exception as err:  # NaN or any error: a summary marked stopped, never finished
         partial = parts["trainer"].summary() if "trainer" in parts else None
         write_stopped_summary(out, err, partial, **fields)
@@ -120,38 +128,50 @@ def main(cfg: DictConfig) -> dict:
     return summary
 
 
-def train_run(cfg: DictConfig, dataset, env_id: str, out: Path, t0: float, parts: dict) -> dict:
+def train_run(
+    cfg: DictConfig,
+    configs: MapleConfigs,
+    dataset,
+    env_id: str,
+    out: Path,
+    t0: float,
+    parts: dict,
+) -> dict:
     """The world model (loaded, resumed or trained), then MAPLE/MOPO; the summary with the
     run's settings, precision, world-model report and seconds (``parts["trainer"]``: the
     trainer, once built, for a stopped summary)."""
+    settings = configs.settings
     logger = make_logger(cfg.logger, str(out), cfg.algo.name)
-    wm_cfg = cfg.world_model.copy()
+    wm_cfg = configs.world_model
     own_model = out / "world_model.pt"
-    if not wm_cfg.get("path") and cfg.get("resume") and own_model.exists():
-        wm_cfg.path = str(own_model)  # a resumed run reuses its own model (checksum checked)
+    if not wm_cfg.path and settings.resume and own_model.exists():
+        # a resumed run reuses its own model (checksum checked)
+        wm_cfg = dataclasses.replace(wm_cfg, path=str(own_model))
     model, report = make_world_model(
         wm_cfg,
         dataset,
         out,
-        seed=int(cfg.seed),
+        seed=settings.seed,
         logger=logger,
-        device=cfg.device,
-        progress=bool(cfg.progress),
-        resume=bool(cfg.get("resume", False)),  # a run killed while its world model trained
+        device=settings.device,
+        progress=settings.progress,
+        resume=settings.resume,  # a run killed while its world model trained
     )
     world_model_seconds = time.perf_counter() - t0
-    trainer = parts["trainer"] = make_trainer(cfg, dataset, model, env_id, str(out), logger=logger)
+    trainer = parts["trainer"] = make_trainer(
+        cfg, dataset, model, env_id, str(out), logger=logger, parts=configs
+    )
     summary = trainer.train()
     report_keys = ("holdout_mse_elites", "normalized_mse", "epochs", "seconds", "path", "oracle")
     summary.update(
         algo=cfg.algo.name,
         env_id=env_id,
-        horizon=int(cfg.algo.horizon),
-        penalty_coef=float(cfg.algo.penalty_coef),
+        horizon=configs.model_env.horizon,
+        penalty_coef=float(configs.model_env.penalty_coef),
         dataset=str(dataset.path),
         # what `precision` (auto: bf16 only on hardware with native bf16 products) became on
         # this machine, so runs from different CPUs can be told apart
-        precision=resolve_precision(cfg.get("precision", DEFAULT_PRECISION), cfg.device),
+        precision=resolve_precision(settings.precision, settings.device),
         world_model={k: report[k] for k in report_keys if k in report},
     )
     summary["seconds"]["world_model"] = world_model_seconds

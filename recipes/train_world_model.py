@@ -33,10 +33,9 @@ from torchrl_maple.cli import (
     make_world_model,
     recipe,
 )
-from torchrl_maple.data.checks import check_dataset_size
+from torchrl_maple.configs import RunSettings, WorldModelTrainingConfig
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
-from torchrl_maple.validation import check_world_model_config
 from torchrl_maple.world_model.file_format import check_world_model_file
 from torchrl_maple.world_model.resume import training_checkpoint_path
 
@@ -60,32 +59,33 @@ def main(cfg: DictConfig) -> dict:
     check_world_model_run(cfg)  # seed, threads, device, precision, the dataset group
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
-    wm_cfg = OmegaConf.to_container(cfg.world_model, resolve=True)
-    check_world_model_config(wm_cfg)  # everything is checked before any collection or training
-    if wm_cfg.get("oracle"):
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    settings = RunSettings.from_config(plain)
+    # everything is checked before any collection or training
+    wm_cfg = WorldModelTrainingConfig.from_config(plain)
+    if wm_cfg.oracle:
         raise ConfigError(
             "world_model",
             "oracle",
             "the oracle is the MuJoCo simulator itself: there is nothing to train",
             "use it directly: recipes/maple.py world_model=oracle",
         )
-    if wm_cfg.get("path"):
-        check_world_model_file(wm_cfg["path"])
-    elif cfg.get("resume"):
+    if wm_cfg.path:
+        check_world_model_file(wm_cfg.path)
+    elif settings.resume:
         check_nothing_finished(out)
     dataset = make_dataset(cfg.dataset, out)
-    if not wm_cfg.get("path"):
-        check_dataset_size(len(dataset), holdout_size=wm_cfg["holdout_size"], path=dataset.path)
+    wm_cfg.check_dataset(len(dataset), path=dataset.path)
     logger = make_logger(cfg.logger, str(out), "world_model")
     model, report = make_world_model(
-        cfg.world_model,
+        wm_cfg,
         dataset,
         out,
-        seed=int(cfg.seed),
+        seed=settings.seed,
         logger=logger,
-        device=cfg.device,
-        progress=bool(cfg.progress),
-        resume=bool(cfg.get("resume", False)),
+        device=settings.device,
+        progress=settings.progress,
+        resume=settings.resume,
     )
     summary = {
         "dataset": str(dataset.path),

@@ -193,11 +193,13 @@ def test_the_recipes_import_no_other_recipe():
 
 
 def test_library_never_imports_hydra():
-    """Only torchrl_maple.cli (the recipe layer) may import hydra / omegaconf."""
+    """Only torchrl_maple.cli (the recipe layer) and torchrl_maple.configs (typed configs on
+    TorchRL's config system, which is hydra's) may import hydra / omegaconf."""
     package = ROOT / "torchrl_maple"
     files = sorted(package.rglob("*.py"))
     names = [".".join(f.relative_to(ROOT).with_suffix("").parts) for f in files]
-    names = [n.removesuffix(".__init__") for n in names if not n.startswith("torchrl_maple.cli")]
+    hydra_layers = ("torchrl_maple.cli", "torchrl_maple.configs")
+    names = [n.removesuffix(".__init__") for n in names if not n.startswith(hydra_layers)]
     assert len(names) > 30
     code = (
         f"import importlib, sys\nfor name in {names!r}:\n    importlib.import_module(name)\n"

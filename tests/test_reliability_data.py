@@ -18,6 +18,7 @@ import torch
 from torchrl_maple import keys as K
 from torchrl_maple.behavior.manifest import SNAPSHOT_DIR, load_manifest
 from torchrl_maple.behavior.policy import SnapshotPolicy
+from torchrl_maple.configs import MapleTrainerConfig, ModelEnvConfig, WorldModelTrainingConfig
 from torchrl_maple.data import OfflineDataset, collect_dataset, read_d4rl
 from torchrl_maple.data.checks import check_dataset_env, check_dataset_size, dataset_plan
 from torchrl_maple.errors import (
@@ -28,11 +29,6 @@ from torchrl_maple.errors import (
     MapleError,
 )
 from torchrl_maple.io import atomic_torch_save, atomic_write_json, load_torch_file, to_strict_json
-from torchrl_maple.validation import (
-    check_algo_config,
-    check_trainer_config,
-    check_world_model_config,
-)
 from torchrl_maple.world_model.file_format import dataset_fingerprint
 from torchrl_maple.world_model.training import load_world_model, save_world_model
 
@@ -106,20 +102,20 @@ def test_too_small_dataset_and_bad_settings_name_the_entry():
     with pytest.raises(DatasetError, match="dataset too small"):
         check_dataset_size(50, holdout_size=50)
     cases = [
-        (check_trainer_config, {"epochs": -1}, "trainer.epochs=-1"),
-        (check_trainer_config, {"batch_size": 0}, "trainer.batch_size=0"),
-        (check_trainer_config, {"real_ratio": 1.5}, r"trainer.real_ratio=1.5: must be in \[0.0"),
-        (check_trainer_config, {"eval_every": 0}, "trainer.eval_every=0"),
-        (check_trainer_config, {"lr": float("nan")}, "trainer.lr=nan: must be a finite"),
-        (check_trainer_config, {"epochs": 2.5}, "trainer.epochs=2.5: must be an integer"),
-        (check_algo_config, {"termination": "nosuch"}, "algo.termination='nosuch'"),
-        (check_algo_config, {"member_choice": "any"}, "algo.member_choice='any': unknown"),
-        (check_world_model_config, {"num_members": 3, "num_elites": 5}, "world_model.num_elites"),
-        (check_world_model_config, {"lr": 0}, "world_model.lr=0"),
+        (MapleTrainerConfig, {"epochs": -1}, "trainer.epochs=-1"),
+        (MapleTrainerConfig, {"batch_size": 0}, "trainer.batch_size=0"),
+        (MapleTrainerConfig, {"real_ratio": 1.5}, r"trainer.real_ratio=1.5: must be in \[0.0"),
+        (MapleTrainerConfig, {"eval_every": 0}, "trainer.eval_every=0"),
+        (MapleTrainerConfig, {"lr": float("nan")}, "trainer.lr=nan: must be a finite"),
+        (MapleTrainerConfig, {"epochs": 2.5}, "trainer.epochs=2.5: must be an integer"),
+        (ModelEnvConfig, {"termination": "nosuch"}, "algo.termination='nosuch'"),
+        (ModelEnvConfig, {"member_choice": "any"}, "algo.member_choice='any': unknown"),
+        (WorldModelTrainingConfig, {"num_members": 3, "num_elites": 5}, "world_model.num_elites"),
+        (WorldModelTrainingConfig, {"lr": 0}, "world_model.lr=0"),
     ]
-    for check, section, message in cases:
+    for config, section, message in cases:
         with pytest.raises(ConfigError, match=message):
-            check(section)
+            config(**section)
 
 
 def test_generation_needs_an_explicit_option(tmp_path):

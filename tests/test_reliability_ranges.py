@@ -13,6 +13,8 @@ import pytest
 from test_reliability_runs import run_recipe
 
 from torchrl_maple.baselines.budget import check_count
+from torchrl_maple.configs import MapleTrainerConfig, WorldModelTrainingConfig
+from torchrl_maple.configs.run import check_seed
 from torchrl_maple.envs.perturb import (
     PerturbationError,
     make_perturbed_env,
@@ -22,8 +24,6 @@ from torchrl_maple.envs.perturb import (
 )
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.ranges import positive_int
-from torchrl_maple.settings import check_seed
-from torchrl_maple.validation import check_trainer_config, check_world_model_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,9 +38,9 @@ def _one_line(code: int, err: str, *named: str) -> None:
 @pytest.mark.parametrize(
     ("check", "value", "named"),
     [
-        (lambda v: check_trainer_config({"batch_size": v}), 70_000, "trainer.batch_size=70000"),
-        (lambda v: check_trainer_config({"eval_episodes": v}), 5000, "[1, 1000]"),
-        (lambda v: check_world_model_config({"num_members": v}), 10**6, "num_members"),
+        (lambda v: MapleTrainerConfig(batch_size=v), 70_000, "trainer.batch_size=70000"),
+        (lambda v: MapleTrainerConfig(eval_episodes=v), 5000, "[1, 1000]"),
+        (lambda v: WorldModelTrainingConfig(num_members=v), 10**6, "num_members"),
         (lambda v: check_count("budget.algos.default.batch_size", v), 1e9, "[1, 65536]"),
         (lambda v: check_seed("seed", v), 2**32, "seed=4294967296"),
         (lambda v: positive_int("threads", v), 10**5, "threads=100000"),
@@ -53,8 +53,8 @@ def test_counts_have_upper_bounds(check, value, named):
 
 
 def test_the_bounds_leave_the_papers_settings_alone():
-    check_trainer_config({"batch_size": 256, "rollout_batch_size": 50_000, "eval_episodes": 10})
-    check_world_model_config({"num_members": 200, "batch_size": 256})
+    MapleTrainerConfig(batch_size=256, rollout_batch_size=50_000, eval_episodes=10)
+    WorldModelTrainingConfig(num_members=200, batch_size=256)
     check_seed("seed", 2**32 - 1)
     assert check_count("budget.updates", 1e6) == 1_000_000  # updates have no upper bound
 

@@ -54,11 +54,12 @@ def check_count(key: str, value) -> int | None:
 def check_budget(budget: Mapping) -> None:
     """Every entry of a budget, whichever algorithm runs: the top-level counts and
     ``dataset_size``, each algorithm's counts and its ``trainer`` / ``world_model`` / ``algo``
-    overrides (:mod:`torchrl_maple.validation`'s section checks)."""
-    from torchrl_maple.validation import (
-        check_algo_config,
-        check_trainer_config,
-        check_world_model_config,
+    overrides (checked by the typed configs, :func:`~torchrl_maple.configs.maple_configs`)."""
+    from torchrl_maple.configs import (
+        MapleTrainerConfig,
+        ModelEnvConfig,
+        SequenceSACLossConfig,
+        WorldModelTrainingConfig,
     )
 
     for key in ("updates", "eval_episodes", "dataset_size"):
@@ -71,9 +72,15 @@ def check_budget(budget: Mapping) -> None:
         entry = entry or {}
         for key in PER_ALGO_KEYS:
             check_count(f"{where}.{key}", entry.get(key))
-        check_trainer_config(entry.get("trainer") or {}, prefix=f"{where}.trainer")
-        check_world_model_config(entry.get("world_model") or {}, prefix=f"{where}.world_model")
-        check_algo_config(entry.get("algo") or {}, prefix=f"{where}.algo")
+        prefixes = {s: f"{where}.{s}" for s in ("trainer", "world_model", "algo")}
+        sections = {s: entry.get(s) or {} for s in prefixes}
+        for part in (
+            MapleTrainerConfig,
+            SequenceSACLossConfig,
+            WorldModelTrainingConfig,
+            ModelEnvConfig,
+        ):
+            part.from_config(sections, prefixes)
 
 
 def resolve_budget(budget: Mapping, algo: str) -> dict:

@@ -5,7 +5,8 @@ the recipe is checked here (counts are integers ``>= 1``, seeds ``>= 0``, floats
 known, lists non-empty and without repeats, switches boolean, files present), so that a bad
 value ends in one :class:`~torchrl_maple.errors.ConfigError` line that names the key, its value
 and the fix, never in a traceback from deep inside a collection or a training run. Checks that
-need the data (dims, size, env) stay in :mod:`torchrl_maple.validation` and run once it is read.
+need the data (dims, size, env) run once it is read; the MAPLE/MOPO run's sections are checked
+by their typed configs (:mod:`torchrl_maple.configs`).
 """
 
 from __future__ import annotations
@@ -16,17 +17,10 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_maple.configs.run import check_bool, check_run_settings, check_seed
 from torchrl_maple.data.checks import check_dataset_size
 from torchrl_maple.errors import ConfigError, UnknownNameError
-from torchrl_maple.ranges import layer_widths, number_in, one_of, positive_int
-from torchrl_maple.settings import (
-    check_bool,
-    check_precision_setting,
-    check_run_settings,
-    check_seed,
-    int_list,
-    name_list,
-)
+from torchrl_maple.ranges import int_list, layer_widths, name_list, number_in, one_of, positive_int
 
 __all__ = [
     "check_behavior",
@@ -82,20 +76,14 @@ def check_dataset_config(dataset: Mapping, prefix: str = "dataset") -> None:
 
 
 def check_world_model_run(cfg: DictConfig) -> None:
-    """``recipes/train_world_model.py`` and ``recipes/maple.py``: the run settings and the
-    dataset group (the sections are :func:`~torchrl_maple.validation.check_maple_config`'s)."""
+    """``recipes/train_world_model.py`` and ``recipes/maple.py``: the run settings
+    (:class:`~torchrl_maple.configs.RunSettings`) and the dataset group (the sections are
+    checked by their typed configs, :func:`~torchrl_maple.configs.maple_configs`)."""
     plain = _plain(cfg)
     check_run_settings(plain, ("progress", "resume", "allow_env_mismatch"))
     check_env_id("env_id", plain.get("env_id"))
     check_dataset_config(plain.get("dataset") or {})
     _not_a_file("checkpoint_dir", plain.get("checkpoint_dir"))
-    algo = plain.get("algo") or {}
-    for flag in ("context", "q_target_clip", "reward_clip"):
-        if flag in algo:
-            check_bool(f"algo.{flag}", algo[flag])
-    precision = (plain.get("world_model") or {}).get("precision")
-    if precision is not None:
-        check_precision_setting("world_model.precision", precision)
 
 
 def _not_a_file(key: str, value) -> None:

@@ -50,7 +50,12 @@ STEP_KEYS = (
 
 @dataclass
 class MapleConfig:
-    """SAC-over-segments settings; defaults are the paper's (App. B.3, reference-notes §4)."""
+    """SAC-over-segments settings; defaults are the paper's (App. B.3, reference-notes §4).
+
+    The trainer's own settings, as :class:`~torchrl_maple.configs.MapleTrainerConfig` and the
+    model env's H give them (:func:`~torchrl_maple.configs.build_maple_trainer`); the discount,
+    alpha and the target entropy belong to the loss
+    (:class:`~torchrl_maple.configs.SequenceSACLossConfig`)."""
 
     horizon: int = 10
     """Rollout length H, also the segment length of MAPLE's batches."""
@@ -63,11 +68,9 @@ class MapleConfig:
     real_ratio: float = 0.05
     """Share of the batch drawn from the offline data."""
     lr: float = 3e-4
-    gamma: float = 0.99
+    """Adam's learning rate of the actor, the critics and alpha."""
     tau: float = 5e-3
-    alpha_init: float = 1.0
-    target_entropy: float | None = None
-    """``None``: ``-action_dim``."""
+    """Soft update of the target critics (the discount and alpha are the loss's)."""
     steps_per_epoch: int = 1000
     epochs: int = 1000
     seed: int = 0
@@ -84,8 +87,7 @@ class MapleConfig:
             positive_int(f"MapleConfig.{name}", getattr(self, name))
         number_in("MapleConfig.real_ratio", self.real_ratio, 0.0, 1.0)
         number_in("MapleConfig.lr", self.lr, 0.0, open_low=True)
-        for name in ("tau", "gamma"):
-            number_in(f"MapleConfig.{name}", getattr(self, name), 0.0, 1.0, open_low=True)
+        number_in("MapleConfig.tau", self.tau, 0.0, 1.0, open_low=True)
 
 
 @torch.no_grad()
