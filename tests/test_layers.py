@@ -26,17 +26,16 @@ LAYERS = (
     ("networks", ("modules", "world_model")),
     # the model env and the real-env evaluation of a policy (the trainers' Evaluation hook uses it)
     ("envs", ("envs", "evaluation")),
-    # the config-section checks left in validation: ranges, data and envs checks only
-    ("validation", ("validation",)),
     ("objectives", ("objectives",)),
     ("trainers", ("trainers",)),
-    # typed run configs and the builders of losses, envs and trainers from them
+    # typed run configs (each checks its own values: the trainer, algo and world_model
+    # sections, the run settings) and the builders of losses, envs and trainers from them
     ("configs", ("configs",)),
     ("algorithms", ("baselines", "behavior")),
     ("deploy", ("deploy",)),
     ("results", ("report", "summaries")),
-    # the recipe layer: hydra apps, the run settings they check, the root package's facades
-    ("recipes", ("cli", "settings", "__init__")),
+    # the recipe layer: hydra apps and the root package's facades
+    ("recipes", ("cli", "__init__")),
 )
 
 EXCEPTIONS = {
