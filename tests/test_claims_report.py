@@ -1,0 +1,76 @@
+"""bench/claims_cpu.py's measures against hand computations: the convergence rule, the
+between-world share of the context's variance, the IQM and the claims' verdicts."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("claims_cpu", ROOT / "bench" / "claims_cpu.py")
+claims_cpu = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(claims_cpu)
+
+
+def _curve(scores):
+    return [{"updates": 1000 * (i + 1), "normalized_score": s} for i, s in enumerate(scores)]
+
+
+def test_converged_needs_the_last_three_within_the_tolerance():
+    assert claims_cpu.converged(_curve([0, 30, 50, 52, 54]), 5.0) == (True, 4)
+    ok, spread = claims_cpu.converged(_curve([50, 52, 58]), 5.0)
+    assert not ok and spread == 8
+    assert claims_cpu.converged(_curve([50, 52]), 5.0) == (False, None)
+
+
+def test_between_share_matches_a_hand_computation():
+    # two worlds, two episodes each, one step, 1-d context: world means -1 and +1, within +-0.5
+    z = np.array([[[-1.5]], [[-0.5]], [[0.5]], [[1.5]]])
+    labels = np.array([0, 0, 1, 1])
+    # total variance (0 mean): (2.25 + 0.25 + 0.25 + 2.25) / 4 = 1.25; between: 1
+    assert claims_cpu.between_share(z, labels) == pytest.approx([1 / 1.25])
+    same = np.zeros((4, 1, 1))
+    assert claims_cpu.between_share(same, labels) == pytest.approx([0.0])
+
+
+def test_context_separation_tells_separated_worlds_from_mixed_ones():
+    rng = np.random.default_rng(0)
+    apart = {w: rng.normal(3.0 * i, 0.1, size=(20, 10, 4)) for i, w in enumerate("abc")}
+    mixed = {w: rng.normal(0.0, 1.0, size=(20, 10, 4)) for w in "abc"}
+    assert claims_cpu.context_separation(apart)["separates"]
+    out = claims_cpu.context_separation(mixed)
+    assert not out["separates"] and out["share_steps_5_50"] < out["null_p99"]
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    assert claims_cpu.iqm([0, 1, 2, 3, 4, 5, 6, 100]) == pytest.approx(3.5)
+    lo, hi = claims_cpu.iqm_ci([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    assert 1.0 <= lo <= claims_cpu.iqm([1, 2, 3, 4, 5, 6]) <= hi <= 6.0
+
+
+def test_verdicts():
+    assert claims_cpu.verdict([True, True]) == "supported"
+    assert claims_cpu.verdict([False]) == "not supported"
+    assert claims_cpu.verdict([True, False]) == "mixed"
+    assert claims_cpu.verdict([]) == "not tested"
+
+
+def test_claims_compare_maple_with_mopo_and_the_losses_under_changed_worlds():
+    cells = []
+    for algo, scores in {"maple": (60, 55, 70), "mopo": (50, 20, 60), "bc": (50, 30, 80)}.items():
+        for world, score in zip(("original", "harder", "easier"), scores):
+            cells.append(
+                {
+                    "task": "Pendulum-v1",
+                    "dataset": "medium",
+                    "algo": algo,
+                    "seed": 0,
+                    "world": world,
+                    "score": score,
+                }
+            )
+    sep = [{"algo": "maple", "separates": True}]
+    out = claims_cpu.claims({"cells": cells, "separation": sep})
+    # (a) 60 >= 50; (b) harder: MAPLE loses 5 < 30, 20; easier: MAPLE -10 vs MOPO -10, BC -30
+    assert out == {"a": "supported", "b": "mixed", "c": "supported"}
