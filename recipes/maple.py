@@ -43,7 +43,7 @@ from torchrl_maple.cli import (
     make_world_model,
     recipe,
     resolve_env_id,
-    resolve_task,
+    with_task,
 )
 from torchrl_maple.cli.factories import run_config as checkpoint_config
 from torchrl_maple.configs import MapleConfigs, ModelEnvConfig, maple_configs
@@ -101,7 +101,7 @@ def main(cfg: DictConfig) -> dict:
     check_resume_has_checkpoint(configs.settings.resume, out, resumable)
     dataset = make_dataset(cfg.dataset, out)
     env_id = resolve_env_id(cfg, dataset)
-    task = resolve_task(cfg, dataset, env_id)
+    task, cfg = with_task(cfg, dataset, env_id)  # the run's config, H and lambda resolved once
     configs = validate_data(cfg, configs, dataset, env_id, out)
     fields = dict(
         algo=cfg.algo.name,

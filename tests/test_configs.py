@@ -236,3 +236,31 @@ def test_the_readme_example_runs_at_a_tiny_size(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     assert (tmp_path / "outputs/quickstart/summary.json").is_file()
     assert (tmp_path / "outputs/quickstart/checkpoints/checkpoint.pt").is_file()
+
+
+def test_the_task_is_resolved_into_a_copy_and_h_is_read_once_from_it():
+    """``with_task`` never changes the recipe's config: the run's config (a copy) has the task's
+    H and lambda, and the model env config built from it is where the trainer reads them."""
+    from types import SimpleNamespace as Dataset
+
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_maple.cli import with_task
+
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
+        cfg = compose("maple", overrides=["algo=mopo"])
+        data = Dataset(metadata={}, path="walker2d-medium-expert-v2.hdf5")
+        name, run = with_task(cfg, data, "Walker2d-v5")
+    assert name == "walker2d-medium-expert" and cfg.get("task") is None
+    assert (cfg.algo.horizon, cfg.algo.penalty_coef) == (5, 1.0)  # the recipe's, unchanged
+    env_cfg = ModelEnvConfig.from_config(cfg_plain(run))
+    assert (env_cfg.horizon, env_cfg.penalty_coef) == (1, 2.0)  # MOPO's per-task values
+    explicit = compose_with_task("hopper-medium")
+    assert with_task(explicit, data, "Hopper-v5") == ("hopper-medium", explicit)
+
+
+def compose_with_task(task: str):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
+        return compose("maple", overrides=[f"task={task}"])

@@ -27,7 +27,7 @@ from torchrl_maple.cli.factories import (
     resolve_env_id,
 )
 from torchrl_maple.cli.loggers import MissingExtraError, make_logger, require_logger
-from torchrl_maple.cli.tasks import dataset_quality, resolve_task, task_name
+from torchrl_maple.cli.tasks import dataset_quality, resolve_task, task_name, with_task
 
 __all__ = [
     "recipe",
@@ -54,4 +54,5 @@ __all__ = [
     "dataset_quality",
     "resolve_task",
     "task_name",
+    "with_task",
 ]

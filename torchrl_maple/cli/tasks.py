@@ -17,6 +17,7 @@ warning.
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
 from pathlib import Path
 
@@ -26,7 +27,14 @@ from torchrl_maple.data import OfflineDataset, env_family
 from torchrl_maple.data.quality import QUALITIES, dataset_quality, task_name
 from torchrl_maple.errors import ConfigError
 
-__all__ = ["QUALITIES", "dataset_quality", "task_name", "resolve_task", "task_env_id"]
+__all__ = [
+    "QUALITIES",
+    "dataset_quality",
+    "task_name",
+    "resolve_task",
+    "task_env_id",
+    "with_task",
+]
 log = logging.getLogger(__name__)
 
 
@@ -65,11 +73,38 @@ def _load_task(name: str) -> DictConfig | None:
 
 
 def resolve_task(cfg: DictConfig, dataset: OfflineDataset, env_id: str | None) -> str | None:
-    """Set ``cfg.task`` from the dataset when ``task=`` was not given; return the task's name.
+    """Set ``cfg.task`` from the dataset when ``task=`` was not given; return the task's name
+    (:func:`with_task` leaves ``cfg`` as it is and returns the run's config instead).
 
     An explicit ``task=`` must match the dataset's env family (a clear error otherwise). The
     group is read from the running recipe's config search path, else from :data:`CONFIG_DIR`.
     """
+    name, task = _find_task(cfg, dataset, env_id)
+    if task is not None:
+        with open_dict(cfg):
+            cfg.task = task
+    return name
+
+
+def with_task(
+    cfg: DictConfig, dataset: OfflineDataset, env_id: str | None
+) -> tuple[str | None, DictConfig]:
+    """``(task name, the run's config)``: ``cfg`` itself when ``task=`` was given or no task
+    is known, else a copy of it with the dataset's task (``cfg`` is never changed, so the algo's
+    H and lambda, ``${oc.select:task.<algo>.horizon,...}``, resolve once, in the copy)."""
+    name, task = _find_task(cfg, dataset, env_id)
+    if task is None:
+        return name, cfg
+    run = copy.deepcopy(cfg)  # its own nodes: the algo's interpolations read the copy's task
+    with open_dict(run):
+        run.task = task
+    return name, run
+
+
+def _find_task(
+    cfg: DictConfig, dataset: OfflineDataset, env_id: str | None
+) -> tuple[str | None, DictConfig | None]:
+    """The task's name and, where it comes from the dataset, its config node."""
     if OmegaConf.select(cfg, "task") is not None:
         task_env = task_env_id(cfg)
         if env_id and task_env and env_family(task_env) != env_family(env_id):
@@ -80,7 +115,7 @@ def resolve_task(cfg: DictConfig, dataset: OfflineDataset, env_id: str | None) -
                 f"pass task={task_name(env_id, 'medium')} (or another quality), or leave task "
                 "unset to choose it from the dataset",
             )
-        return str(cfg.task.name)
+        return str(cfg.task.name), None
     name = task_name(env_id, dataset_quality(dataset))
     task = None if name is None else _load_task(name)
     if task is None:
@@ -94,8 +129,6 @@ def resolve_task(cfg: DictConfig, dataset: OfflineDataset, env_id: str | None) -
             ",".join(QUALITIES),
             algo,
         )
-        return None
-    with open_dict(cfg):
-        cfg.task = task
+        return None, None
     log.info("task %s (from the dataset's metadata)", name)
-    return name
+    return name, task
