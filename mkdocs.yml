@@ -85,6 +85,7 @@ nav:
       - Environments: api/envs.md
       - Objectives: api/objectives.md
       - Trainers: api/trainers.md
+      - Configs: api/configs.md
       - Deployment: api/deploy.md
       - Baselines: api/baselines.md
       - Errors: api/errors.md
