@@ -110,6 +110,14 @@ def test_every_part_has_a_layer():
     )
 
 
+def test_every_layer_part_exists():
+    parts = {_part(_module_name(p)) for p in PACKAGE.rglob("*.py")}
+    stale = sorted(set(RANK) - parts)
+    assert not stale, (
+        f"LAYERS names parts that are gone (drop them here and in docs/layers.md): {stale}"
+    )
+
+
 def test_no_part_imports_a_higher_layer():
     upward = set()
     for module, where, imported in EDGES:
