@@ -4,83 +4,89 @@
    (uniform-random actions only if no snapshot is shipped);
 2. one 7-member dynamics ensemble trained on it (shared by both algorithms here);
 3. MAPLE (GRU context, H = 10, lambda = 0.25, clip 40) and MOPO (no context, per-task H and
-   lambda) with the recipe's config (``recipes/config/maple.yaml``) and reduced sizes (fewer
-   starts, pool, batch, epochs, evaluation episodes); with 2+ cores MOPO trains in a second
-   process while MAPLE trains here (``--no-parallel``: one after the other);
+   lambda) with the recipe's config (``recipes/config/maple.yaml``, composed by hydra with the
+   demo's reduced sizes: fewer starts, pool, batch, epochs, evaluation episodes); with 2+ cores
+   MOPO trains in a second process while MAPLE trains here (``parallel=false``: one after the
+   other);
 4. deployment in the real env, a table of return and D4RL normalized score (last and best),
-   ``learning_curves.png`` and ``summary.json``; all under ``outputs/demo/`` (``--out``).
+   ``learning_curves.png`` and ``summary.json``; all under ``outputs/demo/`` (``out=``).
 
 Hopper rather than HalfCheetah: at this budget (12,000 updates) both algorithms stand still on
-HalfCheetah medium, while on Hopper they leave standing still (docs/results/demo).
+HalfCheetah medium, while on Hopper they leave standing still (docs/results/demo). A hydra
+recipe (``recipes/config/demo.yaml``; ``--cfg job`` shows every setting, ``--help`` the keys):
 
-    .venv/bin/python recipes/demo.py                 # ~7 min on 2 cores
-    .venv/bin/python recipes/demo.py --epochs 4 --steps 50 --size 10000   # a quicker look
-    .venv/bin/python recipes/demo.py --env HalfCheetah-v5                 # another medium task
+    .venv/bin/python recipes/demo.py                                  # ~7 min on 2 cores
+    .venv/bin/python recipes/demo.py epochs=4 steps=50 size=10000     # a quicker look
+    .venv/bin/python recipes/demo.py env=HalfCheetah-v5               # another medium task
 
 The paper's scale is ``python recipes/maple.py dataset.path=FILE`` (defaults = the paper).
 """
 
 from __future__ import annotations
 
-import argparse
 import multiprocessing
 import os
 import time
 from pathlib import Path
 
 import torch
+from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.allocator import keep_freed_memory
 from torchrl_maple.cli import (
-    check_demo_args,
     dataset_quality,
     make_logger,
     make_trainer,
     make_world_model,
+    recipe,
     task_name,
-    user_errors,
 )
+from torchrl_maple.cli.checks import check_env_id
+from torchrl_maple.configs.run import check_bool, check_precision_setting, check_seed
 from torchrl_maple.console import tqdm_logging
 from torchrl_maple.data import collect_dataset, read_d4rl
+from torchrl_maple.data.checks import check_dataset_size
+from torchrl_maple.errors import ConfigError
 from torchrl_maple.evaluation import safe_normalized_score
 from torchrl_maple.io import atomic_write_json
-from torchrl_maple.precision import DEFAULT_PRECISION
+from torchrl_maple.ranges import is_finite_number, positive_int
 
 CONFIG_DIR = str(Path(__file__).resolve().parent / "config")
 ENV_ID = "Hopper-v5"  # where learning shows within the demo's time (docs/results/demo)
+COUNTS = ("batch_size", "size", "members", "epochs", "steps", "eval_episodes", "eval_every")
+ALGOS = ("maple", "mopo")
 
 
-def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="outputs/demo")
-    p.add_argument("--env", default=ENV_ID, help="gymnasium id with a shipped medium snapshot")
-    p.add_argument("--precision", default=DEFAULT_PRECISION, choices=["auto", "bf16", "fp32"])
-    p.add_argument("--batch-size", type=int, default=32, help="MAPLE segments per update")
-    p.add_argument("--algos", nargs="+", default=["maple", "mopo"], choices=["maple", "mopo"])
-    p.add_argument("--size", type=int, default=20_000, help="transitions in the dataset")
-    p.add_argument("--members", type=int, default=7, help="ensemble members (paper: 20)")
-    p.add_argument("--epochs", type=int, default=24, help="policy epochs (paper: 1000)")
-    p.add_argument("--steps", type=int, default=500, help="SAC steps per epoch (paper: 1000)")
-    p.add_argument(
-        "--wm-epochs", type=int, default=60, help="world model epochs (a fixed count: reproducible)"
-    )
-    p.add_argument("--wm-seconds", type=float, default=900, help="world model time cap (a safety)")
-    p.add_argument("--eval-episodes", type=int, default=3)
-    p.add_argument("--eval-every", type=int, default=2)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--parallel",
-        action=argparse.BooleanOptionalAction,
-        default=(os.cpu_count() or 1) >= 2,
-        help="train MOPO in a second process beside MAPLE (default: when 2+ cores)",
-    )
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch threads (1 is fastest on a shared 2-core machine)",
-    )
-    return p.parse_args(argv)
+def check_demo(cfg: DictConfig) -> None:
+    """The demo's settings before any collection: counts ``>= 1``, the seed ``>= 0``, the
+    algorithms, a known env, an output folder and a dataset size that leaves the world model a
+    holdout."""
+    for key in (*COUNTS, "threads"):
+        positive_int(key, cfg.get(key))
+    positive_int("wm_epochs", cfg.get("wm_epochs"))
+    seconds = cfg.get("wm_seconds")
+    if not is_finite_number(seconds) or seconds <= 0:
+        raise ConfigError("wm_seconds", seconds, "must be a number > 0", "wm_seconds=900")
+    check_seed("seed", cfg.get("seed"))
+    check_precision_setting("precision", cfg.get("precision"))
+    if cfg.get("parallel") is not None:
+        check_bool("parallel", cfg.parallel)
+    algos = cfg.get("algos")
+    if not OmegaConf.is_list(algos) or not algos or any(a not in ALGOS for a in algos):
+        shown = OmegaConf.to_container(algos) if OmegaConf.is_config(algos) else algos
+        raise ConfigError(
+            "algos", shown, f"must be a non-empty list of {list(ALGOS)}", "algos=[maple,mopo]"
+        )
+    out = cfg.get("out")
+    if not isinstance(out, str) or not out or Path(out).is_file():
+        raise ConfigError("out", out, "must be a folder for the demo's files", "out=outputs/demo")
+    check_dataset_size(cfg.size, path="size")  # a holdout and training data
+    check_env_id("env", cfg.get("env"), optional=False)
+
+
+def _parallel(cfg: DictConfig) -> bool:
+    """``parallel`` as set, else (null) when the machine has 2+ cores."""
+    return bool(cfg.parallel) if cfg.parallel is not None else (os.cpu_count() or 1) >= 2
 
 
 def make_demo_dataset(env_id: str, path: Path, size: int, seed: int):
@@ -97,40 +103,52 @@ def make_demo_dataset(env_id: str, path: Path, size: int, seed: int):
     return read_d4rl(path)
 
 
-def compose(overrides: list[str]):
+def compose(overrides: list[str]) -> DictConfig:
+    """``recipes/config/maple.yaml`` composed by hydra with ``overrides``: the MAPLE recipe's
+    own config (its ``algo``, ``task`` and trainer groups) at the demo's sizes."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
 
+    if GlobalHydra.instance().is_initialized():  # inside the demo's hydra app
+        return hydra_compose(config_name="maple", overrides=overrides)
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
         return hydra_compose(config_name="maple", overrides=overrides)
 
 
-def run_algo(algo: str, args, dataset, model, out: Path, progress: bool = True) -> dict:
+def algo_config(algo: str, cfg: DictConfig, dataset, progress: bool) -> DictConfig:
+    """The MAPLE recipe's config of ``algo`` at the demo's sizes (the task from the dataset:
+    per-task H and lambda)."""
     pool = 5 * 2_000  # five rounds of 2,000 starts
-    cfg = compose(
+    return compose(
         [
             f"algo={algo}",
-            f"task={task_name(args.env, dataset_quality(dataset)) or 'null'}",  # per-task H, lambda
-            f"seed={args.seed}",
-            f"precision={args.precision}",
+            f"task={task_name(cfg.env, dataset_quality(dataset)) or 'null'}",  # per-task H, lambda
+            f"seed={cfg.seed}",
+            f"precision={cfg.precision}",
             f"progress={str(progress).lower()}",
             "trainer.rollout_batch_size=2000",
             f"trainer.model_pool_size={pool}",
-            f"trainer.batch_size={args.batch_size if algo == 'maple' else 256}",
-            f"trainer.steps_per_epoch={args.steps}",
-            f"trainer.epochs={args.epochs}",
-            f"trainer.eval_every={args.eval_every}",
-            f"trainer.eval_episodes={args.eval_episodes}",
+            f"trainer.batch_size={cfg.batch_size if algo == 'maple' else 256}",
+            f"trainer.steps_per_epoch={cfg.steps}",
+            f"trainer.epochs={cfg.epochs}",
+            f"trainer.eval_every={cfg.eval_every}",
+            f"trainer.eval_episodes={cfg.eval_episodes}",
             "trainer.checkpoint_every=5",
         ]
     )
+
+
+def run_algo(run_cfg: DictConfig, env_id: str, dataset, model, out: Path) -> dict:
+    """Train ``run_cfg.algo`` on ``dataset`` with the shared world model ``model``."""
+    algo = run_cfg.algo.name
     run_dir = out / algo
-    logger = make_logger(cfg.logger, str(run_dir), algo)
+    logger = make_logger(run_cfg.logger, str(run_dir), algo)
     trainer = make_trainer(
-        cfg,
+        run_cfg,
         dataset,
         model,
-        args.env,
+        env_id,
         str(run_dir),
         logger=logger,
         world_model_path=out / "world_model.pt",
@@ -141,35 +159,48 @@ def run_algo(algo: str, args, dataset, model, out: Path, progress: bool = True) 
     return summary
 
 
-def _run_in_child(algo: str, args, dataset_path: str, model, out: str, queue) -> None:
-    """A second process's run (one torch thread, no progress bar): its summary or its error."""
-    torch.set_num_threads(args.threads)
+def _run_in_child(run_cfg, env_id, threads, dataset_path: str, model, out: str, queue) -> None:
+    """A second process's run (``threads`` torch threads, no progress bar): its summary or its
+    error."""
+    torch.set_num_threads(threads)
     keep_freed_memory()
+    algo = run_cfg.algo.name
     try:
         with tqdm_logging(quiet_torchrl=True):
-            summary = run_algo(algo, args, read_d4rl(dataset_path), model, Path(out), False)
+            summary = run_algo(run_cfg, env_id, read_d4rl(dataset_path), model, Path(out))
         queue.put((algo, summary, None))
     except BaseException as err:  # reported by the parent
         queue.put((algo, None, f"{type(err).__name__}: {err}"))
 
 
-def run_algos(args, dataset, model, out: Path, dataset_path: Path) -> dict:
-    """Every algorithm of ``args.algos``; with ``--parallel``, the non-MAPLE ones (MOPO) in a
+def run_algos(cfg: DictConfig, dataset, model, out: Path, dataset_path: Path) -> dict:
+    """Every algorithm of ``cfg.algos``; with ``parallel``, the non-MAPLE ones (MOPO) in a
     second process while MAPLE trains here with its progress bar (2 cores: twice the updates)."""
-    algos = list(args.algos)
-    side = [a for a in algos if a != "maple"] if args.parallel and "maple" in algos else []
+    algos = list(cfg.algos)
+    side = [a for a in algos if a != "maple"] if _parallel(cfg) and "maple" in algos else []
+    configs = {a: algo_config(a, cfg, dataset, progress=a not in side) for a in algos}
     ctx = multiprocessing.get_context("spawn")
     queue, children = ctx.Queue(), []
     for algo in side:
         print(f"[demo] {algo.upper()} trains in a second process (log: {out / algo / 'logs'})")
         child = ctx.Process(
             target=_run_in_child,
-            args=(algo, args, str(dataset_path), model, str(out), queue),
+            args=(
+                configs[algo],
+                cfg.env,
+                int(cfg.threads),
+                str(dataset_path),
+                model,
+                str(out),
+                queue,
+            ),
             daemon=True,
         )
         child.start()
         children.append(child)
-    summaries = {a: run_algo(a, args, dataset, model, out) for a in algos if a not in side}
+    summaries = {
+        a: run_algo(configs[a], cfg.env, dataset, model, out) for a in algos if a not in side
+    }
     for _ in children:
         algo, summary, error = queue.get()
         if error is not None:
@@ -207,35 +238,34 @@ def plot(summaries: dict, behaviour_score: float | None, path: Path, env_id: str
     plt.close(fig)
 
 
-@user_errors
-def main(argv=None) -> dict:
-    args = parse_args(argv)
-    check_demo_args(args)  # counts >= 1, a known env: before any collection
-    torch.set_num_threads(args.threads)
+@recipe("demo")
+def main(cfg: DictConfig) -> dict:
+    check_demo(cfg)  # counts >= 1, a known env: before any collection
+    torch.set_num_threads(int(cfg.threads))
     keep_freed_memory()
-    out = Path(args.out)
+    out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    name = f"{args.env.split('-')[0].lower()}-demo-{args.size}.hdf5"
-    dataset = make_demo_dataset(args.env, out / name, args.size, args.seed)
+    name = f"{cfg.env.split('-')[0].lower()}-demo-{cfg.size}.hdf5"
+    dataset = make_demo_dataset(cfg.env, out / name, cfg.size, cfg.seed)
     wm_cfg = compose(
         [
-            f"precision={args.precision}",
-            f"world_model.num_members={args.members}",
-            f"world_model.num_elites={max(1, int(args.members / 7 * 5))}",
-            f"world_model.max_epochs={args.wm_epochs}",
-            f"world_model.max_seconds={args.wm_seconds}",
+            f"precision={cfg.precision}",
+            f"world_model.num_members={cfg.members}",
+            f"world_model.num_elites={max(1, int(cfg.members / 7 * 5))}",
+            f"world_model.max_epochs={cfg.wm_epochs}",
+            f"world_model.max_seconds={cfg.wm_seconds}",
         ]
     ).world_model
-    model, report = make_world_model(wm_cfg, dataset, out, seed=args.seed)
+    model, report = make_world_model(wm_cfg, dataset, out, seed=cfg.seed)
     print(
-        f"[demo] world model: {args.members} members, holdout MSE (elites) "
+        f"[demo] world model: {cfg.members} members, holdout MSE (elites) "
         f"{report.get('holdout_mse_elites', float('nan')):.4f}, {report.get('epochs')} epochs"
     )
-    summaries = run_algos(args, dataset, model, out, out / name)
+    summaries = run_algos(cfg, dataset, model, out, out / name)
     behaviour = dataset.stats.return_mean
-    behaviour_score = safe_normalized_score(behaviour, args.env)
-    plot(summaries, behaviour_score, out / "learning_curves.png", args.env)
+    behaviour_score = safe_normalized_score(behaviour, cfg.env)
+    plot(summaries, behaviour_score, out / "learning_curves.png", cfg.env)
     rows = [("behaviour data", behaviour, behaviour_score, behaviour, behaviour_score, "-", "-")]
     rows += [
         (
@@ -250,8 +280,8 @@ def main(argv=None) -> dict:
         for a, s in summaries.items()
     ]
     print(
-        f"\n{args.env}: {len(dataset)} transitions ({dataset.metadata.get('behavior_policy')}), "
-        f"{args.epochs} epochs x {args.steps} steps, {args.eval_episodes} eval episodes"
+        f"\n{cfg.env}: {len(dataset)} transitions ({dataset.metadata.get('behavior_policy')}), "
+        f"{cfg.epochs} epochs x {cfg.steps} steps, {cfg.eval_episodes} eval episodes"
     )
     print("| algo | last return | last score | best return | best score | H | lambda |")
     print("|---|---|---|---|---|---|---|")
@@ -266,14 +296,14 @@ def main(argv=None) -> dict:
         "world_model": {k: v for k, v in report.items() if k != "history"},
     }
     atomic_write_json(result, out / "demo_summary.json")
-    atomic_write_json(demo_summary(summaries, behaviour_score, total, args), out / "summary.json")
+    atomic_write_json(demo_summary(summaries, behaviour_score, total, cfg), out / "summary.json")
     return result
 
 
-def demo_summary(summaries: dict, behaviour_score, seconds: float, args) -> dict:
+def demo_summary(summaries: dict, behaviour_score, seconds: float, cfg) -> dict:
     """``summary.json``: the behaviour's normalized score, each algorithm's last and best
     deployed normalized score, and the run's seconds (strict JSON: no NaN)."""
-    out = {"behavior_normalized_score": behaviour_score, "env": args.env}
+    out = {"behavior_normalized_score": behaviour_score, "env": cfg.env}
     for algo, s in summaries.items():
         out[algo] = {
             "last_normalized_score": s.get("last_normalized_score"),
@@ -281,10 +311,9 @@ def demo_summary(summaries: dict, behaviour_score, seconds: float, args) -> dict
             "last_return": s.get("last_return"),
             "best_return": s.get("best_return"),
         }
-    out.update(seconds=seconds, precision=args.precision, epochs=args.epochs, steps=args.steps)
+    out.update(seconds=seconds, precision=cfg.precision, epochs=cfg.epochs, steps=cfg.steps)
     return out
 
 
 if __name__ == "__main__":
-    with tqdm_logging(quiet_torchrl=True):  # no torchrl INFO line breaks the progress bars
-        main()
+    main()  # the recipe routes log lines through tqdm (no torchrl INFO line breaks a bar)

@@ -35,7 +35,7 @@ from torchrl_maple.baselines import benchmark_summary
 from torchrl_maple.baselines.summary import eval_protocol, write_stopped_summary
 from torchrl_maple.checkpoint import check_resume_dir, check_resume_has_checkpoint
 from torchrl_maple.cli import (
-    apply_budget,
+    check_budget_run,
     check_world_model_run,
     make_dataset,
     make_logger,
@@ -85,8 +85,8 @@ def validate_data(
 
 @recipe("maple", extra_groups=("experiment",))
 def main(cfg: DictConfig) -> dict:
-    check_world_model_run(cfg)  # run settings and dataset group, before the budget is applied
-    cfg = apply_budget(cfg, list(HydraConfig.get().overrides.task))
+    check_budget_run(cfg, HydraConfig.get().overrides.task)  # algo, budget, no conflict
+    check_world_model_run(cfg)  # run settings and dataset group
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     t0 = time.perf_counter()

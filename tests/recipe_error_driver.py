@@ -3,7 +3,7 @@
     python tests/recipe_error_driver.py CASES.json OUT.json
 
 ``CASES.json``: ``[[id, recipe, [arg, ...]], ...]``. Each case runs ``recipes/<recipe>.py``'s
-``main`` as its command line would (``sys.argv``; ``demo`` takes its flags as ``argv``) and
+``main`` as its command line would (``sys.argv``) and
 ``OUT.json`` gets ``{id: {"code": exit status, "stderr": ..., "seconds": ..., "wrote": [...]}}``
 (``wrote``: the files the case left in its run directory, hydra's own and logs aside). A case that
 has not failed after ``LIMIT`` seconds is stopped and reported with code ``"timeout"``: the
@@ -49,11 +49,8 @@ def run_case(module, name: str, args: list[str], run_dir: str) -> dict:
     signal.alarm(LIMIT)
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            if name == "demo":
-                module.main(args)
-            else:
-                sys.argv = [str(RECIPES / f"{name}.py"), f"hydra.run.dir={run_dir}", *args]
-                module.main()
+            sys.argv = [str(RECIPES / f"{name}.py"), f"hydra.run.dir={run_dir}", *args]
+            module.main()
         code = 0
     except SystemExit as exit_:
         code = exit_.code

@@ -35,29 +35,68 @@ def test_every_launcher_config_composes(launcher):
             assert cfg.budget.name == "cpu"
 
 
+MODEL_BASED = ("maple", "maple200", "mopo", "mopo_loose")
+MODEL_FREE = ("iql", "cql", "td3bc", "bc")
+
+
+def _maple(*overrides: str):
+    """recipes/maple.py's config as hydra composes it (budget_algo/<budget>/<algo>.yaml, then
+    the command line), resolved, after the recipe's budget check."""
+    from torchrl_maple.cli import check_budget_run
+
+    with initialize_config_dir(config_dir=CONFIG, version_base=None):
+        cfg = compose("maple", list(overrides))
+    check_budget_run(cfg, list(overrides))
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
 @pytest.mark.parametrize("budget", ["smoke", "cpu", "paper"])
 def test_every_budget_resolves_for_every_algo(budget):
     with initialize_config_dir(config_dir=CONFIG, version_base=None):
         cfg = compose("offline", [f"budget={budget}"])
     b = OmegaConf.to_container(cfg.budget, resolve=True)
-    for algo in ("maple", "maple200", "mopo", "mopo_loose", "iql", "cql", "td3bc", "bc"):
+    for algo in MODEL_FREE:
         r = resolve_budget(b, algo)
         assert r["updates"] >= 1 and r["eval_every"] >= 1 and r["name"] == budget
-        if algo.startswith(("maple", "mopo")):
-            s = maple_schedule(r["updates"], r["steps_per_epoch"], r["eval_every"])
-            assert s["epochs"] * s["steps_per_epoch"] == r["updates"]
+    for algo in MODEL_BASED:  # hydra's composition: budget_algo/<budget>/<algo>.yaml
+        cfg = _maple(f"budget={budget}", f"algo={algo}")
+        t, schedule = cfg["trainer"], cfg["budget"]["schedule"]
+        assert cfg["budget"]["name"] == budget and t["eval_every"] >= 1
+        assert t["epochs"] * t["steps_per_epoch"] == schedule["updates"]
+        s = maple_schedule(schedule["updates"], t["steps_per_epoch"], schedule["eval_every"])
+        assert (s["epochs"], s["eval_every"]) == (t["epochs"], t["eval_every"])
     if budget == "paper":
         assert resolve_budget(b, "iql")["updates"] == 1_000_000
+        assert _maple("budget=paper")["trainer"]["epochs"] == 1000
         assert maple_schedule(1_000_000, 1000, 1000)["epochs"] == 1000
+
+
+def test_the_cpu_budget_trains_each_world_model_for_its_own_epochs():
+    """Epochs, not seconds (the same work on every machine); MAPLE-200's 200-member ensemble
+    its own, shorter, count; a command-line world_model.* wins."""
+    epochs = {
+        a: _maple("budget=cpu", f"algo={a}")["world_model"]["max_epochs"] for a in MODEL_BASED
+    }
+    assert epochs == {"maple": 75, "maple200": 22, "mopo": 40, "mopo_loose": 40}
+    cfg = _maple("budget=cpu", "algo=maple200")
+    assert cfg["world_model"]["num_members"] == 200 and cfg["trainer"]["epochs"] == 40
+    assert _maple("budget=cpu", "world_model.max_epochs=3")["world_model"]["max_epochs"] == 3
 
 
 def test_budget_updates_and_episodes_override_every_algo():
     with initialize_config_dir(config_dir=CONFIG, version_base=None):
         cfg = compose("offline", ["budget=cpu", "budget.updates=30000", "budget.eval_episodes=3"])
     b = OmegaConf.to_container(cfg.budget, resolve=True)
-    for algo in ("maple", "iql", "bc"):
+    for algo in ("iql", "bc"):
         r = resolve_budget(b, algo)
         assert r["updates"] == 30000 and r["eval_episodes"] == 3
+    t = _maple("budget=cpu", "budget.updates=30000", "budget.eval_episodes=3")["trainer"]
+    assert (t["epochs"], t["steps_per_epoch"], t["eval_every"], t["eval_episodes"]) == (
+        30,
+        1000,
+        5,
+        3,
+    )
     assert maple_schedule(30000, 1000, 5000) == {
         "epochs": 30,
         "steps_per_epoch": 1000,
@@ -65,6 +104,8 @@ def test_budget_updates_and_episodes_override_every_algo():
     }
     with pytest.raises(ValueError, match="not a multiple"):
         maple_schedule(1500, 1000, 500)
+    with pytest.raises(ValueError, match="not a multiple"):
+        _maple("budget=cpu", "budget.updates=1500")
 
 
 def test_maple_recipe_takes_the_budget(tmp_path):

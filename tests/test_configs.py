@@ -112,6 +112,8 @@ def test_registered_in_the_config_store_apart_from_the_recipes_groups():
     from hydra import compose, initialize_config_dir
     from hydra.core.config_store import ConfigStore
 
+    import torchrl_maple.cli  # noqa: F401  (registers the budgets' resolvers, as the recipes do)
+
     register_configs()
     repo = ConfigStore.instance().repo
     assert {f"{n}.yaml" for n in ("trainer", "loss", "model_env", "world_model", "run")} <= set(

@@ -3,6 +3,7 @@
 import importlib
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +19,11 @@ def _demo_module(monkeypatch):
 
 def test_demo_writes_a_strict_summary_with_both_algorithms(tmp_path, monkeypatch):
     demo = _demo_module(monkeypatch)
-    flags = ["--out", str(tmp_path), "--size", "1500", "--epochs", "1", "--steps", "3"]
-    flags += ["--eval-episodes", "1", "--eval-every", "1", "--wm-epochs", "3", "--members", "2"]
-    flags += ["--parallel"]
-    demo.main(flags)
+    overrides = [f"out={tmp_path}", "size=1500", "epochs=1", "steps=3"]
+    overrides += ["eval_episodes=1", "eval_every=1", "wm_epochs=3", "members=2"]
+    overrides += ["parallel=true", f"hydra.run.dir={tmp_path}/hydra"]
+    monkeypatch.setattr(sys, "argv", [str(DEMO), *overrides])  # a hydra recipe reads sys.argv
+    demo.main()
     text = (tmp_path / "summary.json").read_text()
     summary = json.loads(text)
     assert "NaN" not in text and "Infinity" not in text

@@ -183,14 +183,15 @@ CASES = [
     ("treasure-eval", "treasure", ["eval.every=0"], "eval.every=0"),
     ("treasure-clip", "treasure", ["ppo.clip_epsilon=-5"], "ppo.clip_epsilon=-5"),
     ("treasure-penalty", "treasure", ["conservative.unknown_penalty=-1"], "conservative.unknown"),
-    # recipes/demo.py (argparse flags)
-    ("demo-epochs", "demo", ["--epochs", "0", "--out", "{empty}"], "--epochs=0"),
-    ("demo-size", "demo", ["--size", "-1", "--out", "{empty}"], "--size=-1"),
-    ("demo-size-small", "demo", ["--size", "3", "--out", "{empty}"], "--size: dataset too small"),
-    ("demo-members", "demo", ["--members", "0", "--out", "{empty}"], "--members=0"),
-    ("demo-seed", "demo", ["--seed", "-1", "--out", "{empty}"], "--seed=-1"),
-    ("demo-out-file", "demo", ["--out", "{bad}"], "--out='{bad}'"),
-    ("demo-env", "demo", ["--env", "NoSuch-v0", "--out", "{empty}"], "--env='NoSuch-v0'"),
+    # recipes/demo.py
+    ("demo-epochs", "demo", ["epochs=0", "out={empty}"], "epochs=0"),
+    ("demo-size", "demo", ["size=-1", "out={empty}"], "size=-1"),
+    ("demo-size-small", "demo", ["size=3", "out={empty}"], "size: dataset too small"),
+    ("demo-members", "demo", ["members=0", "out={empty}"], "members=0"),
+    ("demo-seed", "demo", ["seed=-1", "out={empty}"], "seed=-1"),
+    ("demo-out-file", "demo", ["out={bad}"], "out='{bad}'"),
+    ("demo-env", "demo", ["env=NoSuch-v0", "out={empty}"], "env='NoSuch-v0'"),
+    ("demo-algos", "demo", ["algos=[sac]", "out={empty}"], "algos=['sac']"),
 ]
 
 
@@ -267,9 +268,13 @@ def _compose(config: str, *overrides: str):
 
 
 def _apply(*overrides: str):
-    from torchrl_maple.cli import apply_budget
+    """The maple config as hydra composes it (the budget's ``budget_algo`` file, then the
+    command line), checked by the recipe's budget check."""
+    from torchrl_maple.cli import check_budget_run
 
-    return apply_budget(_compose("maple", *overrides), list(overrides))
+    cfg = _compose("maple", *overrides)
+    check_budget_run(cfg, list(overrides))
+    return cfg
 
 
 def test_maple_without_a_budget_keeps_the_trainer_config():
@@ -333,6 +338,7 @@ FUZZ_BASE = {
     "collect": ["out={empty}/c.hdf5"],
     "behavior": ["run_dir={empty}/behavior"],
     "treasure": [],
+    "demo": ["out={empty}/demo"],
 }
 FUZZ_SKIP = ("logger.", "name", "task", "runs", "suite_envs")
 """The logger group, names, and lists read only with a suite."""

@@ -38,6 +38,8 @@ def _compose(*overrides: str) -> dict:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
+    import torchrl_maple.cli  # noqa: F401  (registers the budgets' resolvers, as the recipe does)
+
     with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
         return OmegaConf.to_container(compose("maple", overrides=list(overrides)), resolve=True)
 

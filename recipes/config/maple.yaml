@@ -9,6 +9,7 @@ defaults:
   - logger: csv
   - task: null                  # null: from the dataset's metadata (env id + quality)
   - budget: none                # none (trainer.*) | smoke | cpu | paper; budget.updates=N works with each
+  - optional budget_algo: ${budget}/${algo}  # budget_algo/<budget>/<algo>.yaml: the algo's schedule
   - override hydra/output: recipe
   - override hydra/launcher: joblib   # -m: jobs side by side (hydra/launcher=submitit_slurm|ray)
   - override hydra/help: recipe

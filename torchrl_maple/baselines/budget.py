@@ -3,12 +3,13 @@
 A budget is a mapping (the hydra ``budget`` group)::
 
     {"name": "cpu", "updates": None, "eval_episodes": None, "dataset_size": 200000,
-     "algos": {"default": {"updates": 100000, "eval_every": 5000, "eval_episodes": 10},
-               "maple": {"updates": 60000, "steps_per_epoch": 1000, "eval_every": 5000,
-                         "trainer": {...}, "world_model": {...}}}}
+     "algos": {"default": {"updates": 50000, "eval_every": 5000, "eval_episodes": 10},
+               "cql": {"updates": 20000, "eval_every": 2500, "eval_episodes": 10}}}
 
-``updates`` / ``eval_episodes`` at the top, when set, override every algorithm's. An algorithm's
-entry is looked up as its name (``mopo_loose``), its stem (``mopo``), then ``default``.
+``updates`` / ``eval_episodes`` at the top, when set, override every algorithm's. A baseline's
+entry (``recipes/offline.py``) is looked up as its name, its stem, then ``default``. MAPLE and
+MOPO get theirs by hydra's composition instead (``recipes/config/budget_algo/<budget>/<algo>.yaml``:
+``budget.schedule`` and the ``trainer.*`` schedule, :mod:`torchrl_maple.cli.budgets`).
 """
 
 from __future__ import annotations

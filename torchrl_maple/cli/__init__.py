@@ -6,11 +6,10 @@ factories here instead of importing each other through ``sys.path``.
 """
 
 from torchrl_maple.cli.app import recipe, recipe_groups
-from torchrl_maple.cli.budgets import apply_budget
+from torchrl_maple.cli.budgets import check_budget_run
 from torchrl_maple.cli.checks import (
     check_behavior,
     check_collect,
-    check_demo_args,
     check_evaluate,
     check_hidden_states,
     check_offline,
@@ -32,10 +31,9 @@ from torchrl_maple.cli.tasks import dataset_quality, resolve_task, task_name, wi
 __all__ = [
     "recipe",
     "recipe_groups",
-    "apply_budget",
+    "check_budget_run",
     "check_behavior",
     "check_collect",
-    "check_demo_args",
     "check_evaluate",
     "check_hidden_states",
     "check_offline",

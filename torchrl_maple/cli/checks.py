@@ -18,7 +18,6 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.configs.run import check_bool, check_run_settings, check_seed
-from torchrl_maple.data.checks import check_dataset_size
 from torchrl_maple.errors import ConfigError, UnknownNameError
 from torchrl_maple.ranges import int_list, layer_widths, name_list, number_in, one_of, positive_int
 
@@ -26,7 +25,6 @@ __all__ = [
     "check_behavior",
     "check_collect",
     "check_dataset_config",
-    "check_demo_args",
     "check_env_id",
     "check_evaluate",
     "check_hparams",
@@ -377,20 +375,3 @@ def check_treasure(cfg: DictConfig) -> None:
     )
     _section("conservative", plain.get("conservative") or {}, ("iterations",))
     _section("eval", plain.get("eval") or {}, ("num_envs", "every"))
-
-
-def check_demo_args(args) -> None:
-    """``recipes/demo.py``'s flags: counts ``>= 1``, the seed ``>= 0``, a known env, an output
-    folder and a dataset size that leaves the world model a holdout."""
-    counts = ("batch_size", "size", "members", "epochs", "steps", "eval_episodes", "eval_every")
-    for flag in (*counts, "threads"):
-        if hasattr(args, flag):
-            positive_int(f"--{flag.replace('_', '-')}", getattr(args, flag))
-    if hasattr(args, "seed"):
-        check_seed("--seed", args.seed)
-    if hasattr(args, "out"):
-        _not_a_file("--out", args.out)
-    if hasattr(args, "size"):
-        check_dataset_size(args.size, path="--size")  # a holdout and training data
-    if hasattr(args, "env"):
-        check_env_id("--env", args.env, optional=False)

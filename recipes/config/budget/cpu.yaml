@@ -10,24 +10,6 @@ name: cpu
 updates: null           # N: every algorithm runs N gradient steps (MAPLE/MOPO: epochs x steps)
 eval_episodes: null     # K: every algorithm's episodes per evaluation
 dataset_size: 200000    # transitions per dataset the budget was made for (recipes/collect.py size=)
-algos:
+algos:                  # the model-free baselines (recipes/offline.py; MAPLE/MOPO: budget_algo/<budget>/<algo>.yaml)
   default: {updates: 50000, eval_every: 5000, eval_episodes: 10}
   cql: {updates: 20000, eval_every: 2500, eval_episodes: 10}
-  maple:
-    updates: 40000
-    steps_per_epoch: 1000
-    eval_every: 5000
-    eval_episodes: 10
-    world_model: {max_epochs: 75}   # m = 20 was still improving at 77 epochs (Walker2d)
-  maple200:
-    updates: 40000
-    steps_per_epoch: 1000
-    eval_every: 5000
-    eval_episodes: 10
-    world_model: {max_epochs: 22}
-  mopo:
-    updates: 40000
-    steps_per_epoch: 1000
-    eval_every: 5000
-    eval_episodes: 10
-    world_model: {max_epochs: 40}

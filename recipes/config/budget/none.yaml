@@ -6,4 +6,4 @@
 name: null
 updates: null
 eval_episodes: null
-algos: {}
+algos: {}               # (MAPLE/MOPO: budget_algo/none/<algo>.yaml reads updates and eval_episodes)

@@ -4,7 +4,5 @@ name: paper
 updates: null
 eval_episodes: null
 dataset_size: 200000
-algos:
+algos:                  # the model-free baselines (recipes/offline.py; MAPLE/MOPO: budget_algo/<budget>/<algo>.yaml)
   default: {updates: 1000000, eval_every: 5000, eval_episodes: 10}
-  maple: {updates: 1000000, steps_per_epoch: 1000, eval_every: 1000, eval_episodes: 10}
-  mopo: {updates: 1000000, steps_per_epoch: 1000, eval_every: 1000, eval_episodes: 10}

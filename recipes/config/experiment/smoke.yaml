@@ -19,8 +19,8 @@ trainer:
   rollout_batch_size: 200
   model_pool_size: 1000
   batch_size: 16
-  steps_per_epoch: 10
-  epochs: 2
-  eval_episodes: 1
+  steps_per_epoch: ${steps_for:${budget.updates},10}   # 10; budget.updates=N: N / 10 epochs
+  epochs: ${epochs_for:${budget.updates},${trainer.steps_per_epoch},2}
+  eval_episodes: ${first_set:${budget.eval_episodes},1}
   eval_max_steps: 200
   checkpoint_every: 1
