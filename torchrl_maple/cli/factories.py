@@ -1,7 +1,10 @@
 """``make_*`` factories of the recipes: hydra config sections in, library objects out.
 
 The recipe layer: ``recipes/*.py`` (thin ``main`` functions) and ``recipes/demo.py`` import these
-instead of importing each other; the library below ``torchrl_maple.cli`` never sees hydra.
+instead of importing each other; the library below ``torchrl_maple.cli`` never sees hydra
+(``torchrl_maple.configs`` builds on TorchRL's config system but reads plain mappings). The
+config groups become the typed configs (:func:`~torchrl_maple.configs.maple_configs`) and
+:func:`~torchrl_maple.configs.build_maple_trainer` builds the trainer, as it does for users.
 """
 
 from __future__ import annotations
@@ -133,11 +136,13 @@ def make_world_model(
 
 
 def world_model_config(cfg) -> WorldModelTrainingConfig:
-    """The ``world_model`` group as its typed config (one given already is returned as is)."""
+    """The ``world_model`` group as its typed config (one given already is returned as is;
+    a section without ``checkpoint_seconds`` writes no training state, as it always has)."""
     if isinstance(cfg, WorldModelTrainingConfig):
         return cfg
     plain = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else cfg
-    return WorldModelTrainingConfig.from_config({"world_model": dict(plain)})
+    plain = {"checkpoint_seconds": None, **dict(plain)}
+    return WorldModelTrainingConfig.from_config({"world_model": plain})
 
 
 def make_oracle(cfg, dataset: OfflineDataset):
