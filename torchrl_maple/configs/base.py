@@ -117,7 +117,7 @@ class SectionConfig(ConfigBase):
         return f"{section}.{name}" if section else name
 
     @classmethod
-    def settings(cls) -> tuple[str, ...]:
+    def field_names(cls) -> tuple[str, ...]:
         """The fields a user sets (not ``_target_``)."""
         return tuple(f.name for f in dataclasses.fields(cls) if not f.name.startswith("_"))
 
@@ -129,7 +129,7 @@ class SectionConfig(ConfigBase):
         each field from its section, missing ones at their defaults; keys the config does not
         know are left alone. ``prefixes`` renames sections in error keys."""
         values = {}
-        for name in cls.settings():
+        for name in cls.field_names():
             section = cls.section_of(name)
             part = cfg if not section else (cfg.get(section) or {})
             if name in part:
@@ -140,4 +140,4 @@ class SectionConfig(ConfigBase):
 
     def to_dict(self) -> dict:
         """The settings as a plain dict (no ``_target_``)."""
-        return {name: getattr(self, name) for name in self.settings()}
+        return {name: getattr(self, name) for name in self.field_names()}

@@ -263,7 +263,7 @@ def _make_maple_trainer(dataset, world_model, env_id, **kwargs):
     model_env=..., loss=..., settings=...)``: the trainer's fields plus
     :func:`build_maple_trainer`'s arguments (objects such as the dataset are passed to the
     partial, not through hydra, which would turn them into configs)."""
-    fields = set(MapleTrainerConfig.settings())
+    fields = set(MapleTrainerConfig.field_names())
     trainer = MapleTrainerConfig(**{k: kwargs.pop(k) for k in list(kwargs) if k in fields})
     for key, kind in (
         ("model_env", ModelEnvConfig),
@@ -290,7 +290,7 @@ def _make_loss(*, obs_dim, act_dim, action_bounds=(-1.0, 1.0), precision="auto",
 
 
 def _make_model_env(*, world_model, dataset, batch_size, env_id, **kwargs):
-    names = set(ModelEnvConfig.settings())
+    names = set(ModelEnvConfig.field_names())
     cfg = ModelEnvConfig(**{k: kwargs.pop(k) for k in list(kwargs) if k in names})
     return build_model_env(
         cfg, world_model, dataset, batch_size=batch_size, env_id=env_id, **kwargs
