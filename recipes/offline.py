@@ -26,8 +26,8 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_maple.algorithms import MODEL_FREE, algorithm_names, get_algorithm
 from torchrl_maple.baselines import (
-    BASELINES,
     BaselineTrainer,
     OfflineConfig,
     benchmark_summary,
@@ -53,12 +53,18 @@ log = logging.getLogger(__name__)
 
 
 def check_algo(cfg: DictConfig) -> str:
+    """A model-free algorithm of the registry (``algo.module``, if set, is imported first: an
+    algorithm outside the package registers itself there)."""
     name = cfg.algo.name
-    if name not in BASELINES or cfg.algo.get("kind") != "offline":
+    module = cfg.algo.get("module")
+    if module and name not in algorithm_names(MODEL_FREE):
+        get_algorithm(name, module=module)
+    names = algorithm_names(MODEL_FREE)
+    if name not in names or cfg.algo.get("kind") != "offline":
         raise ConfigError(
             "algo",
             name,
-            f"not a model-free baseline (recipes/offline.py runs {'|'.join(BASELINES)})",
+            f"not a model-free baseline (recipes/offline.py runs {'|'.join(names)})",
             f"run recipes/maple.py algo={name}, or pass algo=iql",
         )
     return name

@@ -27,7 +27,8 @@ LAYERS = (
     # the model env and the real-env evaluation of a policy (the trainers' Evaluation hook uses it)
     ("envs", ("envs", "evaluation")),
     ("objectives", ("objectives",)),
-    ("trainers", ("trainers",)),
+    # the trainers; the algorithm registry at their bottom (names, kinds, builders by reference)
+    ("trainers", ("algorithms", "trainers")),
     # typed run configs (each checks its own values: the trainer, algo and world_model
     # sections, the run settings) and the builders of losses, envs and trainers from them
     ("configs", ("configs",)),

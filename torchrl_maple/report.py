@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from torchrl_maple.algorithms import sort_key
 from torchrl_maple.errors import MapleError, ResultsError, ResultsNotFoundError
 from torchrl_maple.ranges import positive_int
 from torchrl_maple.summaries import find_summaries, protocol_diffs, run_protocol
@@ -52,7 +53,6 @@ STOPPED_COLUMNS = ("task", "algo", "seed", "reason", "path")
 MAX_REPS = 100_000
 """Most bootstrap resamples (each holds a seeds x tasks matrix per algorithm)."""
 AGG_COLUMNS = ("algo", "iqm", "iqm_low", "iqm_high", "mean", "mean_low", "mean_high")
-ALGO_ORDER = ("maple", "maple200", "mopo", "mopo_loose", "iql", "cql", "td3bc", "bc")
 
 # MAPLE paper (Chen et al. 2021), Table 1 (MAPLE-200: Table 4): D4RL normalized scores at the
 # last iteration (the paper ran D4RL's MuJoCo datasets; "mixed" is medium-replay).
@@ -200,7 +200,7 @@ def check_protocols(summaries: list[dict]) -> None:
 
 
 def _ordered(algos) -> list[str]:
-    return sorted(set(algos), key=lambda a: (ALGO_ORDER.index(a) if a in ALGO_ORDER else 99, a))
+    return sorted(set(algos), key=sort_key)  # the registry's order (torchrl_maple.algorithms)
 
 
 def _stats(values: list[float]) -> tuple[float, float]:

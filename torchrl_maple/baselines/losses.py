@@ -20,12 +20,14 @@ per-task values of the references: ``recipes/config/baseline/<algo>/<task>.yaml`
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import torch
 from tensordict import TensorDict
 from torchrl.objectives import BCLoss, CQLLoss, IQLLoss, SoftUpdate, TD3BCLoss
 
+from torchrl_maple.algorithms import MODEL_FREE, algorithm_names, get_algorithm
 from torchrl_maple.baselines.networks import (
     action_spec,
     make_cql_actor,
@@ -35,9 +37,28 @@ from torchrl_maple.baselines.networks import (
     make_value,
 )
 
-BASELINES = ("iql", "cql", "td3bc", "bc")
 
-DEFAULTS: dict[str, dict] = {
+class _RegisteredDefaults(Mapping):
+    """``DEFAULTS[name]``: the default hyper-parameters of each model-free algorithm of the
+    registry (:mod:`torchrl_maple.algorithms`), built-in (CORL's, below) or registered."""
+
+    def __getitem__(self, name: str) -> dict:
+        if name not in algorithm_names(MODEL_FREE):
+            raise KeyError(name)
+        return get_algorithm(name).default_hparams()
+
+    def __iter__(self):
+        return iter(algorithm_names(MODEL_FREE))
+
+    def __len__(self) -> int:
+        return len(algorithm_names(MODEL_FREE))
+
+
+BASELINES = algorithm_names(MODEL_FREE)
+"""The built-in model-free algorithms (the registry's, :mod:`torchrl_maple.algorithms`)."""
+DEFAULTS: Mapping[str, dict] = _RegisteredDefaults()
+
+CORL_DEFAULTS: dict[str, dict] = {
     # CORL configs/offline/iql/*/medium_v2.yaml and algorithms/offline/iql.py
     "iql": dict(
         gamma=0.99,
@@ -182,9 +203,10 @@ def _params(td_params) -> list[torch.nn.Parameter]:
 
 
 def _hparams(name: str, overrides: dict | None) -> dict:
-    if name not in BASELINES:
-        raise ValueError(f"unknown baseline {name!r}; choose one of {BASELINES}")
-    hp = dict(DEFAULTS[name])
+    names = algorithm_names(MODEL_FREE)
+    if name not in names:
+        raise ValueError(f"unknown baseline {name!r}; choose one of {names}")
+    hp = get_algorithm(name).default_hparams()
     unknown = set(overrides or {}) - set(hp)
     if unknown:
         raise ValueError(f"unknown {name} hyper-parameters {sorted(unknown)}; known: {sorted(hp)}")
@@ -223,7 +245,7 @@ def make_baseline(
     hp = _hparams(name, hparams)
     low, high = float(action_bounds[0]), float(action_bounds[1])
     norm = dict(obs_mean=obs_mean, obs_std=obs_std)
-    builder = {"iql": _iql, "cql": _cql, "td3bc": _td3bc, "bc": _bc}[name]
+    builder = get_algorithm(name).build_function()  # the registry's entry
     if seed is not None:
         torch.manual_seed(int(seed))
     with warnings.catch_warnings():  # TorchRL's notice about its own target-parameter names

@@ -97,10 +97,10 @@ def check_budget_run(cfg: DictConfig, overrides=()) -> None:
             together with ``trainer.epochs`` (``budget.eval_episodes`` with
             ``trainer.eval_episodes``).
     """
-    from torchrl_maple.baselines import BASELINES
+    from torchrl_maple.algorithms import MODEL_FREE, algorithm_names
 
     name = str(cfg.algo.name)
-    if name in BASELINES:
+    if name in algorithm_names(MODEL_FREE):  # the registry's
         raise ConfigError(
             "algo", name, "is a model-free baseline", f"run recipes/offline.py algo={name}"
         )

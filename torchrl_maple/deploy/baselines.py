@@ -12,6 +12,7 @@ checkpoints written before these actors (a state-dependent tanh-Gaussian) no lon
 
 from __future__ import annotations
 
+from torchrl_maple.algorithms import MODEL_FREE, Algorithm, get_algorithm, on_register
 from torchrl_maple.deploy.spec import (
     PolicyCheckpoint,
     PolicyLoadError,
@@ -22,9 +23,6 @@ from torchrl_maple.deploy.spec import (
     run_dataset,
     run_dir_of,
 )
-
-BASELINE_ACTORS = {"iql": "tanh_mean_gaussian", "cql": "gaussian", "td3bc": "deterministic"}
-BASELINE_ACTORS["bc"] = "deterministic"
 
 
 def _baseline_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckpoint:
@@ -54,7 +52,7 @@ def _baseline_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckp
         action_high=high,
         env_id=env,
         extra={
-            "actor": BASELINE_ACTORS[kind],
+            "actor": get_algorithm(kind).actor,  # the registry's entry
             "dataset": run_dataset(state, run_dir),
             "epoch": state.get("epoch"),
         },
@@ -62,5 +60,10 @@ def _baseline_reader(state: dict, path: str, env_id: str | None) -> PolicyCheckp
     return PolicyCheckpoint(spec, {}, None, path, run_dir, actor=baseline.policy.eval())
 
 
-for _kind in BASELINE_ACTORS:
-    register_policy_reader(_kind, _baseline_reader)
+def _register_reader(algorithm: Algorithm) -> None:
+    """Every model-free algorithm of the registry, built in or registered later, is read here."""
+    if algorithm.kind == MODEL_FREE:
+        register_policy_reader(algorithm.name, _baseline_reader)
+
+
+on_register(_register_reader)

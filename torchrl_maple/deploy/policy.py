@@ -15,6 +15,9 @@ and ``policy.module`` is the same policy as a TensorDict module for TorchRL roll
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import torch
 from tensordict import TensorDict
@@ -25,6 +28,7 @@ from torchrl.envs import Compose, DoubleToFloat, InitTracker, TensorDictPrimer, 
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_maple import keys as K
+from torchrl_maple.algorithms import algorithm_names
 from torchrl_maple.deploy.spec import PolicyCheckpoint, PolicyLoadError, PolicySpec, read_checkpoint
 from torchrl_maple.errors import ConfigError, ObservationError
 from torchrl_maple.modules import ContextExtractor, make_actor
@@ -265,4 +269,28 @@ def load_policy(path, *, env_id: str | None = None) -> DeployedPolicy:
     The networks are rebuilt from the saved config and checked against the weights; a
     checkpoint of another shape raises :class:`PolicyLoadError`.
     """
+    import_run_algorithm(path)
     return policy_from_checkpoint(read_checkpoint(path, env_id=env_id))
+
+
+def import_run_algorithm(path) -> str | None:
+    """Import the module that registers the run's algorithm when it is not built in (the run's
+    ``.hydra/config.yaml`` names it, ``algo.module``), so that its checkpoints have a reader;
+    the module's name, or ``None``."""
+    import importlib
+
+    import yaml
+
+    if not isinstance(path, (str, os.PathLike)):
+        return None  # load_policy's own check names the argument
+    path = Path(path)
+    run = path if path.is_dir() else path.parent.parent  # <run>/checkpoints/<file>
+    config = run / ".hydra" / "config.yaml"
+    try:
+        algo = (yaml.safe_load(config.read_text()) or {}).get("algo") or {}
+    except (OSError, yaml.YAMLError, AttributeError):
+        return None
+    module = algo.get("module") if isinstance(algo, dict) else None
+    if module and algo.get("name") not in algorithm_names():
+        importlib.import_module(str(module))
+    return module

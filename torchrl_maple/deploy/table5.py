@@ -21,6 +21,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from torchrl_maple.algorithms import display_name
 from torchrl_maple.data import env_family
 from torchrl_maple.deploy.evaluate import evaluate_deployed
 from torchrl_maple.deploy.policy import load_policy
@@ -49,8 +50,6 @@ PAPER_TABLE5: dict[tuple[str, str, float], tuple[float, ...]] = {
 }
 """Paper Table 5 (normalized scores, D4RL medium-v2 data, >= 3 seeds), columns PAPER_COLUMNS."""
 
-ALGO_LABELS = {"maple": "MAPLE-20", "maple200": "MAPLE-200", "mopo": "MOPO", "cql": "CQL"}
-ALGO_LABELS.update(iql="IQL", td3bc="TD3+BC", bc="BC")
 TASK_NAMES = {"walker2d": "Walker2d-medium", "halfcheetah": "HalfCheetah-medium"}
 TASK_NAMES["hopper"] = "Hopper-medium"
 FIELD_NAMES = {"mass": "density", "gravity": "gravity", "friction": "friction"}
@@ -115,7 +114,7 @@ def run_table5(
             dict(
                 run_dir=run_dir,
                 algo=policy.spec.algo,
-                label=ALGO_LABELS.get(policy.spec.algo, policy.spec.algo),
+                label=display_name(policy.spec.algo),  # the registry's label
                 dataset=policy.spec.extra.get("dataset"),
                 epoch=policy.spec.extra.get("epoch"),
                 family=family,
