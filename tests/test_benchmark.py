@@ -71,6 +71,17 @@ def test_every_budget_resolves_for_every_algo(budget):
         assert maple_schedule(1_000_000, 1000, 1000)["epochs"] == 1000
 
 
+def test_without_a_budget_every_algo_keeps_the_trainer_defaults():
+    """budget=none's budget_algo files repeat trainer/default.yaml's schedule: kept equal."""
+    import yaml
+
+    default = yaml.safe_load((Path(CONFIG) / "trainer" / "default.yaml").read_text())
+    keys = ("steps_per_epoch", "epochs", "eval_every", "eval_episodes")
+    for algo in MODEL_BASED:
+        trainer = _maple(f"algo={algo}")["trainer"]
+        assert {k: trainer[k] for k in keys} == {k: default[k] for k in keys}, algo
+
+
 def test_the_cpu_budget_trains_each_world_model_for_its_own_epochs():
     """Epochs, not seconds (the same work on every machine); MAPLE-200's 200-member ensemble
     its own, shorter, count; a command-line world_model.* wins."""
