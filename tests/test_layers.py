@@ -21,8 +21,9 @@ PACKAGE = ROOT / "torchrl_maple"
 LAYERS = (
     # what every layer may use: exceptions, TensorDict keys, safe files, precision, range checks
     ("bottom", ("errors", "keys", "io", "precision", "ranges", "console", "allocator")),
-    # datasets; the checkpoint format sits beside them (it records package versions, a data util)
-    ("data", ("data", "checkpoint")),
+    # datasets; the checkpoint format sits beside them (it records package versions, a data
+    # util), and so does summary.json's validating reader (a file format; it imports only errors)
+    ("data", ("data", "checkpoint", "summaries")),
     ("networks", ("modules", "world_model")),
     # the model env and the real-env evaluation of a policy (the trainers' Evaluation hook uses it)
     ("envs", ("envs", "evaluation")),
@@ -34,17 +35,13 @@ LAYERS = (
     ("configs", ("configs",)),
     ("algorithms", ("baselines", "behavior")),
     ("deploy", ("deploy",)),
-    ("results", ("report", "summaries")),
+    ("results", ("report",)),
     # the recipe layer: hydra apps and the root package's facades
     ("recipes", ("cli", "__init__")),
 )
 
-EXCEPTIONS = {
+EXCEPTIONS: dict[tuple[str, str], str] = {
     # (importing module, imported part): why it is allowed for now
-    ("torchrl_maple.deploy.table5", "summaries"): (
-        "Table 5 reads the runs' summaries (read_summary, protocol_diffs) to pick the policies "
-        "it deploys; the validating reader belongs to the results layer"
-    ),
 }
 """Upward imports not removed yet, each with its reason. Keep this short."""
 
