@@ -29,8 +29,10 @@ from torchrl_maple.behavior.manifest import (
     publish_run,
 )
 from torchrl_maple.behavior.report import plot_learning_curves
-from torchrl_maple.cli import check_behavior, make_logger, recipe
+from torchrl_maple.cli import make_logger, recipe
+from torchrl_maple.configs.recipes import BehaviorRunConfig
 from torchrl_maple.data import resolve_gym_id
+from torchrl_maple.deploy.runs import check_run_dir
 from torchrl_maple.errors import ConfigError, UnknownNameError
 from torchrl_maple.io import atomic_write_json
 
@@ -55,7 +57,9 @@ def _result_from_run_dir(run_dir: Path) -> dict:
 
 @recipe("behavior")
 def main(cfg: DictConfig) -> dict:
-    check_behavior(cfg)  # seed, the sac section, switches: before any env step
+    settings = BehaviorRunConfig.from_config(cfg)  # seed, the sac section, switches: first
+    if not cfg.get("train", True):  # only summarise: the run must be there
+        check_run_dir("run_dir", settings.run_dir)
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     run_dir = Path(cfg.run_dir) if cfg.run_dir is not None else out / "run"

@@ -25,7 +25,8 @@ from tqdm import tqdm
 from torchrl_maple.behavior.datasets import QUALITIES, check_collect_request, collect_quality
 from torchrl_maple.behavior.manifest import SNAPSHOT_DIR
 from torchrl_maple.behavior.report import datasets_table
-from torchrl_maple.cli import check_collect, make_logger, recipe
+from torchrl_maple.cli import make_logger, recipe
+from torchrl_maple.configs.recipes import CollectConfig
 from torchrl_maple.data import env_family, normalized_score
 from torchrl_maple.data.minari_io import check_minari_id, minari_root, write_minari
 from torchrl_maple.errors import ConfigError, UnknownNameError
@@ -134,7 +135,7 @@ def plan_jobs(cfg: DictConfig, out: Path) -> list[tuple[str, str, Path]]:
 
 @recipe("collect")
 def main(cfg: DictConfig) -> dict:
-    check_collect(cfg)  # size, seed, switches (plan_jobs checks the envs and qualities)
+    CollectConfig.from_config(cfg)  # size, seed, switches (plan_jobs checks the envs and qualities)
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     jobs = plan_jobs(cfg, out)

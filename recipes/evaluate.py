@@ -24,8 +24,10 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_maple.cli import check_evaluate, check_policy_env, load_run, recipe
+from torchrl_maple.cli import recipe
+from torchrl_maple.configs.recipes import EvaluateConfig
 from torchrl_maple.deploy.evaluate import evaluate_deployed
+from torchrl_maple.deploy.runs import check_merged_table, check_policy_env, check_run_dir, load_run
 from torchrl_maple.deploy.table5 import (
     merge_rows,
     read_table5,
@@ -122,6 +124,19 @@ def evaluate_suite(cfg: DictConfig) -> dict:
     atomic_write_json(record, out / "table5.json")
     log.info("Table 5 -> %s\n%s", out / "table5.md", table)
     return {"rows": rows}
+
+
+def check_evaluate(cfg: DictConfig) -> EvaluateConfig:
+    """The settings (:class:`~torchrl_maple.configs.recipes.EvaluateConfig`), then the runs:
+    each a directory with a policy checkpoint, and the table to merge into (same protocol)."""
+    settings = EvaluateConfig.from_config(cfg)
+    if settings.suite:
+        for i, run in enumerate(settings.run_list()):
+            check_run_dir(f"runs[{i}]", run, checkpoint=True)
+        check_merged_table("merge", cfg.get("merge"), OmegaConf.to_container(cfg, resolve=True))
+    else:
+        check_run_dir("run_dir", settings.run_dir, checkpoint=True)
+    return settings
 
 
 @recipe("evaluate")

@@ -21,9 +21,11 @@ import torch
 from omegaconf import DictConfig
 
 from torchrl_maple import keys as K
-from torchrl_maple.cli import check_hidden_states, load_run, recipe
+from torchrl_maple.cli import recipe
+from torchrl_maple.configs.recipes import HiddenStatesConfig
 from torchrl_maple.data.convert import read_dataset
 from torchrl_maple.deploy.hidden_states import context_statistics, rollout_contexts
+from torchrl_maple.deploy.runs import check_run_dir, load_run
 from torchrl_maple.envs import default_clip_bounds
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_bytes, atomic_write_json, check_output_file
@@ -141,7 +143,8 @@ def check_outputs(cfg: DictConfig, run_dir) -> Path:
 
 @recipe("hidden_states")
 def main(cfg: DictConfig) -> dict:
-    check_hidden_states(cfg)  # counts, steps, files: before the run is loaded
+    HiddenStatesConfig.from_config(cfg)  # counts, steps, files: before the run is loaded
+    check_run_dir("run_dir", cfg.get("run_dir"), checkpoint=True)  # it has a checkpoint
     torch.set_num_threads(int(cfg.threads))
     if cfg.out:  # an explicit folder: its files are checked before the run is loaded
         check_outputs(cfg, cfg.out)

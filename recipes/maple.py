@@ -36,7 +36,6 @@ from torchrl_maple.baselines.summary import eval_protocol, write_stopped_summary
 from torchrl_maple.checkpoint import check_resume_dir, check_resume_has_checkpoint
 from torchrl_maple.cli import (
     check_budget_run,
-    check_world_model_run,
     make_dataset,
     make_logger,
     make_trainer,
@@ -47,6 +46,7 @@ from torchrl_maple.cli import (
 )
 from torchrl_maple.cli.factories import run_config as checkpoint_config
 from torchrl_maple.configs import MapleConfigs, ModelEnvConfig, maple_configs
+from torchrl_maple.configs.recipes import WorldModelRunConfig
 from torchrl_maple.data.checks import check_dataset_env
 from torchrl_maple.io import atomic_write_json
 from torchrl_maple.precision import resolve_precision
@@ -86,7 +86,7 @@ def validate_data(
 @recipe("maple", extra_groups=("experiment",))
 def main(cfg: DictConfig) -> dict:
     check_budget_run(cfg, HydraConfig.get().overrides.task)  # algo, budget, no conflict
-    check_world_model_run(cfg)  # run settings and dataset group
+    WorldModelRunConfig.from_config(cfg)  # run settings and dataset group
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     t0 = time.perf_counter()

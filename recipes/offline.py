@@ -34,16 +34,17 @@ from torchrl_maple.baselines import (
     make_baseline,
     resolve_budget,
 )
+from torchrl_maple.baselines.hparams import check_hparams
 from torchrl_maple.baselines.summary import eval_protocol, write_stopped_summary
 from torchrl_maple.checkpoint import check_resume_dir, check_resume_has_checkpoint
 from torchrl_maple.cli import (
-    check_offline,
     make_dataset,
     make_logger,
     recipe,
     resolve_env_id,
     resolve_task,
 )
+from torchrl_maple.configs.recipes import OfflineRunConfig
 from torchrl_maple.data.checks import check_dataset_env
 from torchrl_maple.envs import env_action_bounds
 from torchrl_maple.errors import ConfigError
@@ -152,7 +153,9 @@ def make_offline_trainer(
 @recipe("offline")
 def main(cfg: DictConfig) -> dict:
     name = check_algo(cfg)
-    check_offline(cfg)  # every key before the dataset is read
+    OfflineRunConfig.from_config(cfg)  # every key before the dataset is read
+    algo = OmegaConf.to_container(cfg.algo, resolve=True)
+    check_hparams(str(algo.get("name")), algo.get("hparams") or {})  # the baseline's own
     budget = resolve_budget(OmegaConf.to_container(cfg.budget, resolve=True), name)
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)

@@ -27,13 +27,13 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.cli import (
-    check_world_model_run,
     make_dataset,
     make_logger,
     make_world_model,
     recipe,
 )
 from torchrl_maple.configs import RunSettings, WorldModelTrainingConfig
+from torchrl_maple.configs.recipes import WorldModelRunConfig
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.io import atomic_write_json
 from torchrl_maple.world_model.file_format import check_world_model_file
@@ -56,7 +56,7 @@ def check_nothing_finished(out: Path) -> None:
 
 @recipe("train_world_model")
 def main(cfg: DictConfig) -> dict:
-    check_world_model_run(cfg)  # seed, threads, device, precision, the dataset group
+    WorldModelRunConfig.from_config(cfg)  # seed, threads, device, precision, the dataset group
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     plain = OmegaConf.to_container(cfg, resolve=True)

@@ -20,7 +20,8 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from torchrl_maple.cli import check_treasure, make_logger, recipe
+from torchrl_maple.cli import make_logger, recipe
+from torchrl_maple.configs.recipes import TreasureConfig
 from torchrl_maple.envs.treasure import WORLDS, TreasureExplorerEnv
 from torchrl_maple.envs.treasure_policies import reference_returns, tabular_policy
 from torchrl_maple.io import atomic_write_json
@@ -133,7 +134,7 @@ def plot_actions(results, path):
 
 @recipe("treasure")
 def main(cfg: DictConfig) -> dict:
-    check_treasure(cfg)  # seed, world probabilities, every section's numbers
+    TreasureConfig.from_config(cfg)  # seed, world probabilities, every section's numbers
     start = time.time()
     out = Path(HydraConfig.get().runtime.output_dir)
     torch.set_num_threads(cfg.threads)

@@ -57,7 +57,7 @@ def bc2():
 
 def test_a_registered_algorithm_is_built_checked_and_deployed(bc2):
     from torchrl_maple.baselines import DEFAULTS, make_baseline
-    from torchrl_maple.cli.checks import check_hparams
+    from torchrl_maple.baselines.hparams import check_hparams
     from torchrl_maple.deploy.spec import _READERS
     from torchrl_maple.errors import ConfigError
 

@@ -294,7 +294,7 @@ def test_table5_merge_refuses_mixed_protocols_in_one_cell_unless_asked(tmp_path)
 def test_evaluate_merge_with_another_evaluation_protocol_is_refused_before_loading(tmp_path):
     from omegaconf import OmegaConf
 
-    from torchrl_maple.cli.checks import _merged_table
+    from torchrl_maple.deploy.runs import check_merged_table
     from torchrl_maple.errors import ConfigError
 
     table = tmp_path / "table5.json"
@@ -303,11 +303,11 @@ def test_evaluate_merge_with_another_evaluation_protocol_is_refused_before_loadi
     plain = OmegaConf.to_container(
         OmegaConf.create({"seed": 0, "episodes": 10, "max_steps": None, "deterministic": True})
     )
-    _merged_table("merge", str(table), plain)  # the same protocol
+    check_merged_table("merge", str(table), plain)  # the same protocol
     named = r"seed=5: the table in merge=.*seed: 5 \(this evaluation\), 0 \(/gone/a\)"
     with pytest.raises(ConfigError, match=named):
-        _merged_table("merge", str(table), {**plain, "seed": 5})
-    _merged_table("merge", str(table), {**plain, "seed": 5, "mix_protocols": True})
+        check_merged_table("merge", str(table), {**plain, "seed": 5})
+    check_merged_table("merge", str(table), {**plain, "seed": 5, "mix_protocols": True})
 
 
 def test_evaluation_files_are_validated(tmp_path, caplog):

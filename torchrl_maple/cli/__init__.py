@@ -7,17 +7,6 @@ factories here instead of importing each other through ``sys.path``.
 
 from torchrl_maple.cli.app import recipe, recipe_groups
 from torchrl_maple.cli.budgets import check_budget_run
-from torchrl_maple.cli.checks import (
-    check_behavior,
-    check_collect,
-    check_evaluate,
-    check_hidden_states,
-    check_offline,
-    check_policy_env,
-    check_treasure,
-    check_world_model_run,
-    load_run,
-)
 from torchrl_maple.cli.errors import user_errors
 from torchrl_maple.cli.factories import (
     make_dataset,
@@ -32,15 +21,6 @@ __all__ = [
     "recipe",
     "recipe_groups",
     "check_budget_run",
-    "check_behavior",
-    "check_collect",
-    "check_evaluate",
-    "check_hidden_states",
-    "check_offline",
-    "check_policy_env",
-    "check_treasure",
-    "check_world_model_run",
-    "load_run",
     "user_errors",
     "make_dataset",
     "make_trainer",

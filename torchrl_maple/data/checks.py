@@ -5,7 +5,9 @@
   next-observation and action dims, the reward's shape, actions inside the action box (with a
   tolerance), and the env id of the dataset's metadata (a mismatch is an error unless
   ``allow_env_mismatch``);
-* :func:`dataset_plan` -- where the dataset is read from and whether it must be generated first.
+* :func:`dataset_plan` -- where the dataset is read from and whether it must be generated first;
+* :func:`check_env_id`, :func:`check_dataset_config` -- a config's env ids (registered gymnasium
+  ids or aliases) and the ``dataset`` group's path and env ids, before anything is read.
 
 All raise :class:`~torchrl_maple.errors.ConfigError` or
 :class:`~torchrl_maple.errors.DatasetError` naming the entry and the fix.
@@ -19,7 +21,7 @@ import numpy as np
 
 from torchrl_maple import keys as K
 from torchrl_maple.data.gym_utils import resolve_gym_id
-from torchrl_maple.errors import ConfigError, DatasetError
+from torchrl_maple.errors import ConfigError, DatasetError, UnknownNameError
 
 MIN_TRANSITIONS = 5
 """Fewest transitions a world model trains on: a holdout of ``int(0.2 N) >= 1`` plus training."""
@@ -163,3 +165,30 @@ def dataset_plan(
             "set dataset.generate_env=HalfCheetah-v5 (a gymnasium id)",
         )
     return path, generate
+
+
+def check_env_id(key: str, value, *, optional: bool = True) -> None:
+    """``value`` is a gymnasium id (or an alias such as ``halfcheetah``) that can be made."""
+    if value is None and optional:
+        return
+    if not isinstance(value, str) or not value:
+        raise ConfigError(key, value, "must be a gymnasium id", f"{key}=HalfCheetah-v5")
+    try:
+        resolve_gym_id(value)
+    except (KeyError, ValueError) as err:
+        problem = err.problem if isinstance(err, ConfigError) else str(err).strip("'\"")
+        fix = "pass a registered gymnasium id such as HalfCheetah-v5, Hopper-v5 or Walker2d-v5"
+        raise UnknownNameError(key, value, problem, fix) from None
+
+
+def check_dataset_config(dataset, prefix: str = "dataset") -> None:
+    """The ``dataset`` group's sources: a path (an existing file, not a folder) and the env ids
+    of the data and of its generation (the collection settings' ranges are checked by
+    :class:`~torchrl_maple.configs.DatasetConfig`)."""
+    path = dataset.get("path")
+    if path is not None and os.path.isdir(str(path)):
+        raise ConfigError(
+            f"{prefix}.path", path, "is a folder", "pass a D4RL-format .hdf5 file inside it"
+        )
+    check_env_id(f"{prefix}.env_id", dataset.get("env_id"))
+    check_env_id(f"{prefix}.generate_env", dataset.get("generate_env"))

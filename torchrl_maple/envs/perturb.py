@@ -31,7 +31,7 @@ from collections.abc import Callable, Iterable, Mapping
 import numpy as np
 from torchrl.envs.libs.gym import GymEnv
 
-from torchrl_maple.errors import MapleError
+from torchrl_maple.errors import ConfigError, MapleError
 
 PERTURB_FIELDS: dict[str, tuple[str, ...]] = {
     "gravity": ("opt.gravity",),
@@ -124,6 +124,23 @@ def parse_perturbation(spec) -> dict[str, float]:
             raise _bad(spec, f"{name!r} is given twice")
         out[name] = _factor(spec, name, value)
     return out
+
+
+def check_perturbation(key: str, value) -> None:
+    """A changed-dynamics spec of a config (``gravity:0.5``, ``[mass:1.5,friction:0.5]``) that
+    parses; else a :class:`~torchrl_maple.errors.ConfigError` naming ``key`` and the fields."""
+    try:
+        parse_perturbation(value)
+    except PerturbationError as err:
+        why = str(err).split(": ", 1)[-1].split("; write terms")[0]
+        raise ConfigError(
+            key,
+            value,
+            why,
+            f"write {key}=field:factor with field in ({', '.join(PERTURB_FIELDS)}) and a factor "
+            f"in [{FACTOR_RANGE[0]}, {FACTOR_RANGE[1]}], "
+            f"e.g. {key}=gravity:0.5 or {key}=[mass:1.5,friction:0.5]",
+        ) from None
 
 
 def _exact(value: float) -> str:
