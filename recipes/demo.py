@@ -41,11 +41,10 @@ from torchrl_maple.cli import (
     recipe,
     task_name,
 )
-from torchrl_maple.cli.checks import check_env_id
 from torchrl_maple.configs.run import check_bool, check_precision_setting, check_seed
 from torchrl_maple.console import tqdm_logging
 from torchrl_maple.data import collect_dataset, read_d4rl
-from torchrl_maple.data.checks import check_dataset_size
+from torchrl_maple.data.checks import check_dataset_size, check_env_id
 from torchrl_maple.errors import ConfigError
 from torchrl_maple.evaluation import safe_normalized_score
 from torchrl_maple.io import atomic_write_json
