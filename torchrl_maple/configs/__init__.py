@@ -9,7 +9,11 @@ naming the recipes' key, e.g. ``trainer.batch_size=0``):
 * :class:`SequenceSACLossConfig` -- the networks, gamma, alpha and the target entropy;
 * :class:`MapleTrainerConfig` -- batches, schedule, evaluation, checkpoints;
 * :class:`WorldModelTrainingConfig` -- the ensemble and its training (or a file, or the oracle);
-* :class:`RunSettings` -- seed, threads, device, precision, progress, resume.
+* :class:`RunSettings` -- seed, threads, device, precision, progress, resume;
+* the recipes' own settings (:mod:`torchrl_maple.configs.recipes`): :class:`EvaluateConfig`,
+  :class:`CollectConfig`, :class:`BehaviorRunConfig`, :class:`TreasureConfig`,
+  :class:`HiddenStatesConfig`, :class:`OfflineRunConfig`, :class:`WorldModelRunConfig` and the
+  ``dataset`` group's :class:`DatasetConfig`, each built with ``from_config(cfg)``.
 
 :func:`build_maple_trainer` builds a trainer from them in plain Python (the recipes use it
 too); ``hydra.utils.instantiate(MapleTrainerConfig(...), _partial_=True)(dataset,
@@ -26,19 +30,38 @@ from torchrl_maple.configs.base import SectionConfig
 from torchrl_maple.configs.builders import build_loss, build_maple_trainer, build_model_env
 from torchrl_maple.configs.loss import SequenceSACLossConfig
 from torchrl_maple.configs.model_env import ModelEnvConfig
+from torchrl_maple.configs.recipes import (
+    RECIPE_CONFIGS,
+    BehaviorRunConfig,
+    CollectConfig,
+    DatasetConfig,
+    EvaluateConfig,
+    HiddenStatesConfig,
+    OfflineRunConfig,
+    TreasureConfig,
+    WorldModelRunConfig,
+)
 from torchrl_maple.configs.run import RunSettings
 from torchrl_maple.configs.trainer import MapleTrainerConfig
 from torchrl_maple.configs.world_model import WorldModelTrainingConfig
 from torchrl_maple.errors import ConfigError
 
 __all__ = [
+    "BehaviorRunConfig",
+    "CollectConfig",
     "ConfigError",
+    "DatasetConfig",
+    "EvaluateConfig",
+    "HiddenStatesConfig",
     "MapleConfigs",
     "MapleTrainerConfig",
     "ModelEnvConfig",
+    "OfflineRunConfig",
     "RunSettings",
     "SectionConfig",
     "SequenceSACLossConfig",
+    "TreasureConfig",
+    "WorldModelRunConfig",
     "WorldModelTrainingConfig",
     "build_loss",
     "build_maple_trainer",
@@ -56,6 +79,7 @@ CONFIGS = {
     "trainer": MapleTrainerConfig,
     "world_model": WorldModelTrainingConfig,
     "run": RunSettings,
+    **RECIPE_CONFIGS,  # the recipes' own settings (configs/recipes.py)
 }
 
 
