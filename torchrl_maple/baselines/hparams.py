@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from torchrl_maple.configs.run import check_bool
 from torchrl_maple.ranges import layer_widths, number_in, one_of, positive_int
 
 __all__ = ["UNIT", "check_hparams"]
@@ -24,6 +23,7 @@ def check_hparams(algo: str, hparams: Mapping, prefix: str = "algo.hparams") -> 
     """A baseline's hyper-parameters, each of the type of its default (CORL's): switches
     boolean, widths lists of ints >= 1, counts ints >= 1, learning rates > 0, others >= 0."""
     from torchrl_maple.baselines.losses import DEFAULTS
+    from torchrl_maple.configs.run import check_bool  # here: importing configs imports hydra
 
     defaults = DEFAULTS.get(algo, {})
     for name, value in hparams.items():
