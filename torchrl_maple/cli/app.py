@@ -13,15 +13,19 @@ The wrapper checks the chosen logger's optional package before anything else run
 naming the extra to install), reports a user's mistake (a ``MapleError``) as one line with exit
 status 2 and no traceback (:func:`~torchrl_maple.cli.errors.user_errors`), routes log lines
 through ``tqdm.write`` so that they never break a progress bar, and gives ``--help`` a list of
-the recipe's own config groups only.
+the recipe's own config groups only. Command-line overrides that do not compose (a key not in
+the config, an unknown group option) are one line with exit status 2 too: hydra's own error of
+its one composition of the run, caught before the recipe starts.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
+import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -99,28 +103,60 @@ def _checked(fn: Callable[[DictConfig], object]) -> Callable[[DictConfig], objec
     return run
 
 
-def override_error(config_dir: str, config_name: str, args: list[str]) -> str | None:
-    """Hydra's message for command-line overrides that do not compose (a key that is not in
-    the config, an unknown group option, a malformed value), else ``None``.
+def override_error(err: BaseException) -> str:
+    """The one line of hydra's own message for command-line overrides that do not compose (a
+    key that is not in the config, an unknown group option, a malformed value): its search
+    path left out, the first line of its cause added."""
+    text = str(err).split("Config search path")[0]
+    if err.__cause__ is not None:
+        text += f" ({str(err.__cause__).splitlines()[0]})"
+    return " ".join(line.strip() for line in text.splitlines() if line.strip())
 
-    Only plain ``key=value`` command lines are tried (any ``-`` flag, such as ``--help``,
-    ``--cfg`` or ``--multirun``, is left to hydra).
-    """
-    from hydra import compose, initialize_config_dir
+
+_FULL_ERROR = "HYDRA_FULL_ERROR"
+"""Set while hydra composes a plain ``key=value`` run, so that its composition errors reach
+the recipe's entry (instead of hydra's report and exit status 1); unset once the recipe runs."""
+_HOLDING: list[bool] = []
+"""Non-empty while :func:`_composition_errors` holds ``HYDRA_FULL_ERROR``."""
+
+
+@contextlib.contextmanager
+def _composition_errors(args: list[str]) -> Iterator[bool]:
+    """Around ``hydra.main``: yields whether hydra's own errors raised while it composes the
+    config (before the recipe starts) reach the caller. Only plain ``key=value`` command lines
+    (any ``-`` flag, such as ``--help``, ``--cfg`` or ``--multirun``, and ``hydra.mode=`` are
+    left to hydra), and not when the user set ``HYDRA_FULL_ERROR`` already."""
     from hydra.core.global_hydra import GlobalHydra
-    from hydra.errors import HydraException
 
-    if any(a.startswith("-") for a in args) or GlobalHydra.instance().is_initialized():
-        return None
+    plain = not any(a.startswith(("-", "hydra.mode=")) for a in args)
+    if not plain or GlobalHydra.instance().is_initialized() or _FULL_ERROR in os.environ:
+        yield False
+        return
+    os.environ[_FULL_ERROR] = "1"
+    _HOLDING.append(True)
     try:
-        with initialize_config_dir(config_dir, version_base=None):
-            compose(config_name, overrides=list(args))
-    except HydraException as err:
-        text = str(err).split("Config search path")[0]
-        if err.__cause__ is not None:
-            text += f" ({str(err.__cause__).splitlines()[0]})"
-        return " ".join(line.strip() for line in text.splitlines() if line.strip())
-    return None
+        yield True
+    finally:
+        _composed()
+
+
+def _composed() -> None:
+    """The config is composed: from here on hydra reports errors its own way."""
+    if _HOLDING:
+        _HOLDING.clear()
+        os.environ.pop(_FULL_ERROR, None)
+
+
+def _report_as_hydra(err: Exception) -> None:
+    """Hydra's own report of an error that is not a composition error (exits)."""
+    from hydra._internal.utils import run_and_report
+
+    _composed()
+
+    def again():
+        raise err
+
+    run_and_report(again)
 
 
 def recipe(
@@ -134,6 +170,7 @@ def recipe(
 
         @functools.wraps(fn)
         def run(cfg: DictConfig):
+            _composed()
             with tqdm_logging(quiet_torchrl=True):
                 finished = _sweep_job(config_name, cfg)
                 if finished is not None:
@@ -147,16 +184,22 @@ def recipe(
 
         @functools.wraps(hydra_main)
         def entry(cfg_passthrough=None):
-            problem = (
-                None
-                if cfg_passthrough is not None
-                else override_error(config_dir, config_name, sys.argv[1:])
-            )
-            if problem:
-                fix = f"python {sys.argv[0]} --help lists the groups, --cfg job the keys"
-                sys.stderr.write(f"error: {problem}. Fix: {fix}\n")
-                raise SystemExit(EXIT_USER_ERROR)
-            return hydra_main(cfg_passthrough)
+            if cfg_passthrough is not None:
+                return hydra_main(cfg_passthrough)
+            from hydra.errors import HydraException
+
+            with _composition_errors(sys.argv[1:]) as caught:
+                try:
+                    return hydra_main(cfg_passthrough)
+                except Exception as err:  # with ``caught``: raised before the recipe started
+                    if not caught:
+                        raise
+                    if not isinstance(err, HydraException):
+                        _report_as_hydra(err)  # exit status 1, as hydra reports it
+                    problem = override_error(err)
+            fix = f"python {sys.argv[0]} --help lists the groups, --cfg job the keys"
+            sys.stderr.write(f"error: {problem}. Fix: {fix}\n")
+            raise SystemExit(EXIT_USER_ERROR)
 
         return entry
 
