@@ -1,6 +1,7 @@
-"""The main job at reduced scale (``make demo``): MAPLE and MOPO on one Hopper-v5 medium dataset.
+"""The main job at reduced scale (``make demo``): MAPLE and MOPO learn Pendulum-v1 from a medium
+dataset, then are deployed in worlds whose dynamics changed.
 
-1. a 20,000-step Hopper-v5 medium dataset from the package's shipped behaviour snapshot
+1. a 20,000-step Pendulum-v1 medium dataset from the package's shipped behaviour snapshot
    (uniform-random actions only if no snapshot is shipped);
 2. one 7-member dynamics ensemble trained on it (shared by both algorithms here);
 3. MAPLE (GRU context, H = 10, lambda = 0.25, clip 40) and MOPO (no context, per-task H and
@@ -8,16 +9,19 @@
    demo's reduced sizes: fewer starts, pool, batch, epochs, evaluation episodes); with 2+ cores
    MOPO trains in a second process while MAPLE trains here (``parallel=false``: one after the
    other);
-4. deployment in the real env, a table of return and D4RL normalized score (last and best),
-   ``learning_curves.png`` and ``summary.json``; all under ``outputs/demo/`` (``out=``).
+4. a table of return and normalized score (last and best), ``learning_curves.png``;
+5. each final policy deployed in the original world and the changed ones (Pendulum: the rod's
+   mass x 1.5, harder, and x 0.5, easier; a MuJoCo env: its paper Table 5 cases), a table and
+   ``summary.json``'s ``adaptation``; all under ``outputs/demo/`` (``out=``).
 
-Hopper rather than HalfCheetah: at this budget (12,000 updates) both algorithms stand still on
-HalfCheetah medium, while on Hopper they leave standing still (docs/results/demo). A hydra
-recipe (``recipes/config/demo.yaml``; ``--cfg job`` shows every setting, ``--help`` the keys):
+Pendulum because MAPLE converges on it within the demo's minutes (near the expert's return after
+~2,500 updates; docs/results/claims_cpu), where on the MuJoCo locomotion tasks the demo's budget
+only shows both algorithms leaving standing still (docs/results/demo). A hydra recipe
+(``recipes/config/demo.yaml``; ``--cfg job`` shows every setting, ``--help`` the keys):
 
-    .venv/bin/python recipes/demo.py                                  # ~7 min on 2 cores
+    .venv/bin/python recipes/demo.py                                  # ~5-10 min on 2 cores
     .venv/bin/python recipes/demo.py epochs=4 steps=50 size=10000     # a quicker look
-    .venv/bin/python recipes/demo.py env=HalfCheetah-v5               # another medium task
+    .venv/bin/python recipes/demo.py env=Hopper-v5 epochs=24 eval_every=2 wm_epochs=60
 
 The paper's scale is ``python recipes/maple.py dataset.path=FILE`` (defaults = the paper).
 """
@@ -51,7 +55,6 @@ from torchrl_maple.io import atomic_write_json
 from torchrl_maple.ranges import is_finite_number, positive_int
 
 CONFIG_DIR = str(Path(__file__).resolve().parent / "config")
-ENV_ID = "Hopper-v5"  # where learning shows within the demo's time (docs/results/demo)
 COUNTS = ("batch_size", "size", "members", "epochs", "steps", "eval_episodes", "eval_every")
 ALGOS = ("maple", "mopo")
 
@@ -63,6 +66,14 @@ def check_demo(cfg: DictConfig) -> None:
     for key in (*COUNTS, "threads"):
         positive_int(key, cfg.get(key))
     positive_int("wm_epochs", cfg.get("wm_epochs"))
+    episodes = cfg.get("adapt_episodes")
+    if not isinstance(episodes, int) or isinstance(episodes, bool) or not 0 <= episodes <= 1000:
+        raise ConfigError(
+            "adapt_episodes",
+            episodes,
+            "must be an integer in [0, 1000] (0: skip)",
+            "adapt_episodes=10",
+        )
     seconds = cfg.get("wm_seconds")
     if not is_finite_number(seconds) or seconds <= 0:
         raise ConfigError("wm_seconds", seconds, "must be a number > 0", "wm_seconds=900")
@@ -286,6 +297,7 @@ def main(cfg: DictConfig) -> dict:
     print("|---|---|---|---|---|---|---|")
     for name, lr, ls, br, bs, h, lam in rows:
         print(f"| {name} | {lr:.1f} | {ls:.2f} | {br:.1f} | {bs:.2f} | {h} | {lam} |")
+    adaptation = adapt(cfg, out)
     total = time.perf_counter() - t0
     print(f"\nlearning curves: {out / 'learning_curves.png'}; total {total:.0f} s")
     result = {
@@ -293,13 +305,56 @@ def main(cfg: DictConfig) -> dict:
         "behaviour_return": behaviour,
         "seconds": total,
         "world_model": {k: v for k, v in report.items() if k != "history"},
+        "adaptation": adaptation,
     }
     atomic_write_json(result, out / "demo_summary.json")
-    atomic_write_json(demo_summary(summaries, behaviour_score, total, cfg), out / "summary.json")
+    summary = demo_summary(summaries, behaviour_score, total, cfg, adaptation)
+    atomic_write_json(summary, out / "summary.json")
     return result
 
 
-def demo_summary(summaries: dict, behaviour_score, seconds: float, cfg) -> dict:
+def changed_worlds(env_id: str) -> dict[str, str]:
+    """The worlds the demo deploys in beside the original: the claims suite's harder / easier
+    worlds (``CLAIMS_CPU_WORLDS``), else the env's paper Table 5 cases, else none."""
+    from torchrl_maple.deploy.table5 import cases_for
+    from torchrl_maple.envs.perturb import CLAIMS_CPU_WORLDS
+
+    if env_id in CLAIMS_CPU_WORLDS:
+        return dict(CLAIMS_CPU_WORLDS[env_id])
+    return {
+        f"{field} x {factor:g}": f"{field}:{factor:g}" for _, field, factor in cases_for(env_id)
+    }
+
+
+def adapt(cfg: DictConfig, out: Path) -> dict:
+    """Each trained policy deployed in the original and the changed worlds (paper Sec. 6: the
+    adaptable policy reads the history and acts for the world it is in): ``adapt_episodes``
+    deterministic episodes each, seeded ``10000 + i``; ``{algo: {world: normalized score}}``."""
+    from torchrl_maple.deploy import load_policy
+    from torchrl_maple.deploy.evaluate import evaluate_deployed
+
+    if cfg.adapt_episodes == 0:
+        return {}
+    worlds = {"original": None, **changed_worlds(cfg.env)}
+    scores = {}
+    for algo in cfg.algos:
+        policy = load_policy(out / algo)
+        scores[algo] = {}
+        for world, spec in worlds.items():
+            res = evaluate_deployed(policy, perturb=spec, episodes=cfg.adapt_episodes, seed=10000)
+            scores[algo][world] = res["normalized_score"]
+    print(f"\ndeployed in changed worlds ({cfg.adapt_episodes} episodes each; normalized score):")
+    print("| algo | " + " | ".join(f"{w} ({worlds[w] or 'as trained'})" for w in worlds) + " |")
+    print("|---|" + "---|" * len(worlds))
+    for algo, row in scores.items():
+        cells = " | ".join("-" if v is None else f"{v:.1f}" for v in row.values())
+        print(f"| {algo.upper()} | {cells} |")
+    return scores
+
+
+def demo_summary(
+    summaries: dict, behaviour_score, seconds: float, cfg, adaptation: dict | None = None
+) -> dict:
     """``summary.json``: the behaviour's normalized score, each algorithm's last and best
     deployed normalized score, and the run's seconds (strict JSON: no NaN)."""
     out = {"behavior_normalized_score": behaviour_score, "env": cfg.env}
@@ -311,6 +366,8 @@ def demo_summary(summaries: dict, behaviour_score, seconds: float, cfg) -> dict:
             "best_return": s.get("best_return"),
         }
     out.update(seconds=seconds, precision=cfg.precision, epochs=cfg.epochs, steps=cfg.steps)
+    if adaptation:
+        out["adaptation"] = {"episodes": cfg.adapt_episodes, "scores": adaptation}
     return out
 
 
