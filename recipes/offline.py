@@ -42,7 +42,7 @@ from torchrl_maple.cli import (
     make_logger,
     recipe,
     resolve_env_id,
-    resolve_task,
+    with_task,
 )
 from torchrl_maple.configs.recipes import OfflineRunConfig
 from torchrl_maple.data.checks import check_dataset_env
@@ -165,7 +165,7 @@ def main(cfg: DictConfig) -> dict:
     dataset = make_dataset(cfg.dataset, out)
     env_id = resolve_env_id(cfg, dataset)
     check_dataset_env(dataset, env_id, allow_env_mismatch=bool(cfg.allow_env_mismatch))
-    task = resolve_task(cfg, dataset, env_id)
+    task, cfg = with_task(cfg, dataset, env_id)  # the run's config: a copy with the task
     apply_task_settings(cfg, task)  # before run_config: a resume compares the settings used
     config = run_config(cfg, env_id, dataset, budget)
     if cfg.resume:  # the checkpoint (checksum) and its config against this one, before training

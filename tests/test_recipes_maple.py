@@ -212,12 +212,12 @@ def test_library_never_imports_hydra():
     assert out.stdout.strip() == "[]"
 
 
-def test_resolve_task_from_metadata_file_name_or_nothing(caplog):
+def test_with_task_from_metadata_file_name_or_nothing(caplog):
     from types import SimpleNamespace as Dataset
 
     from hydra import compose, initialize_config_dir
 
-    from torchrl_maple.cli import resolve_task
+    from torchrl_maple.cli import with_task
 
     cases = [  # (metadata, file name, env id) -> task
         ({"quality": "medium-replay"}, "x.hdf5", "Hopper-v5", "hopper-medium-replay"),
@@ -232,19 +232,22 @@ def test_resolve_task_from_metadata_file_name_or_nothing(caplog):
             cfg = compose("maple", overrides=["algo=mopo"])
             caplog.clear()
             dataset = Dataset(metadata=meta, path=name)
-            assert resolve_task(cfg, dataset, env_id) == expected
+            task, run = with_task(cfg, dataset, env_id)
+            assert task == expected
+            assert cfg.get("task") is None  # the composed config is left as it is
             warnings = [r for r in caplog.records if r.levelname == "WARNING"]
             assert len(warnings) == (expected is None)
             if expected == "walker2d-medium-expert":
-                assert (cfg.algo.horizon, cfg.algo.penalty_coef) == (1, 2.0)  # MOPO's values
+                assert (run.algo.horizon, run.algo.penalty_coef) == (1, 2.0)  # MOPO's values
             if expected is None:
-                assert (cfg.algo.horizon, cfg.algo.penalty_coef) == (5, 1.0)  # the defaults
+                assert run is cfg and (run.algo.horizon, run.algo.penalty_coef) == (5, 1.0)
                 assert name in warnings[0].getMessage()
         cfg = compose("maple", overrides=["task=hopper-medium"])
         with pytest.raises(ValueError, match="task=halfcheetah-medium"):
-            resolve_task(cfg, Dataset(metadata={}, path="hc.hdf5"), "HalfCheetah-v5")
+            with_task(cfg, Dataset(metadata={}, path="hc.hdf5"), "HalfCheetah-v5")
         cfg = compose("maple")
     # outside a hydra context, the checkout's recipes/config is read
     dataset = Dataset(metadata={"quality": "medium-expert"}, path="x.hdf5")
-    assert resolve_task(cfg, dataset, "HalfCheetah-v5") == "halfcheetah-medium-expert"
-    assert (cfg.algo.horizon, cfg.algo.penalty_coef) == (10, 5.0)  # App. B.3's exception
+    task, run = with_task(cfg, dataset, "HalfCheetah-v5")
+    assert task == "halfcheetah-medium-expert"
+    assert (run.algo.horizon, run.algo.penalty_coef) == (10, 5.0)  # App. B.3's exception

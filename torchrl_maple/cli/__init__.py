@@ -15,7 +15,7 @@ from torchrl_maple.cli.factories import (
     resolve_env_id,
 )
 from torchrl_maple.cli.loggers import MissingExtraError, make_logger, require_logger
-from torchrl_maple.cli.tasks import dataset_quality, resolve_task, task_name, with_task
+from torchrl_maple.cli.tasks import dataset_quality, task_name, with_task
 
 __all__ = [
     "recipe",
@@ -30,7 +30,6 @@ __all__ = [
     "make_logger",
     "require_logger",
     "dataset_quality",
-    "resolve_task",
     "task_name",
     "with_task",
 ]

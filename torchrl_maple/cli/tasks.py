@@ -7,7 +7,7 @@ lambda = 1.0 on Hopper mixed = medium-replay), MAPLE-200's (App. F) and MOPO's (
 D4RL configs). The algo configs read them with ``${oc.select:task.<algo>.horizon,<default>}``,
 so ``--cfg job --resolve`` shows the values of an explicit ``task=``.
 
-Without ``task=``, :func:`resolve_task` picks the file from the dataset: env id (metadata, or
+Without ``task=``, :func:`with_task` picks the file from the dataset: env id (metadata, or
 the recipe's ``env_id``) and quality (the metadata's ``quality``, else its ``behavior_policy``,
 else a D4RL-style file name such as ``hopper-medium-replay-v2.hdf5``). A dataset whose task is
 not known (a file named ``data.hdf5``, another env) runs with the algo's defaults after one
@@ -31,7 +31,6 @@ __all__ = [
     "QUALITIES",
     "dataset_quality",
     "task_name",
-    "resolve_task",
     "task_env_id",
     "with_task",
 ]
@@ -72,26 +71,16 @@ def _load_task(name: str) -> DictConfig | None:
         return compose(config_name=f"task/{name}").task
 
 
-def resolve_task(cfg: DictConfig, dataset: OfflineDataset, env_id: str | None) -> str | None:
-    """Set ``cfg.task`` from the dataset when ``task=`` was not given; return the task's name
-    (:func:`with_task` leaves ``cfg`` as it is and returns the run's config instead).
-
-    An explicit ``task=`` must match the dataset's env family (a clear error otherwise). The
-    group is read from the running recipe's config search path, else from :data:`CONFIG_DIR`.
-    """
-    name, task = _find_task(cfg, dataset, env_id)
-    if task is not None:
-        with open_dict(cfg):
-            cfg.task = task
-    return name
-
-
 def with_task(
     cfg: DictConfig, dataset: OfflineDataset, env_id: str | None
 ) -> tuple[str | None, DictConfig]:
     """``(task name, the run's config)``: ``cfg`` itself when ``task=`` was given or no task
     is known, else a copy of it with the dataset's task (``cfg`` is never changed, so the algo's
-    H and lambda, ``${oc.select:task.<algo>.horizon,...}``, resolve once, in the copy)."""
+    H and lambda, ``${oc.select:task.<algo>.horizon,...}``, resolve once, in the copy).
+
+    An explicit ``task=`` must match the dataset's env family (a clear error otherwise). The
+    group is read from the running recipe's config search path, else from :data:`CONFIG_DIR`.
+    """
     name, task = _find_task(cfg, dataset, env_id)
     if task is None:
         return name, cfg
