@@ -301,3 +301,17 @@ def test_save_stores_plain_data_or_refuses(tmp_path):
     with pytest.raises(CheckpointError, match=r"state\['gen'\].*not plain data"):
         save_checkpoint(tmp_path / "d.pt", "maple", {"gen": torch.Generator()})
     assert not (tmp_path / "d.pt").exists()
+
+
+def test_a_run_config_naming_a_module_never_gets_it_imported(tmp_path, monkeypatch):
+    """A run folder's `.hydra/config.yaml` may name the module that registers its algorithm
+    (`algo.module`); load_policy refuses an unregistered one and never imports it."""
+    marker = tmp_path / "imported"
+    (tmp_path / "evil_algo_module.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    run = tmp_path / "run"
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "config.yaml").write_text("algo:\n  name: evil\n  module: evil_algo_module\n")
+    with pytest.raises(ConfigError, match="import evil_algo_module"):
+        load_policy(run)
+    assert not marker.exists()

@@ -30,7 +30,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl_maple import keys as K
 from torchrl_maple.algorithms import algorithm_names
 from torchrl_maple.deploy.spec import PolicyCheckpoint, PolicyLoadError, PolicySpec, read_checkpoint
-from torchrl_maple.errors import ConfigError, ObservationError
+from torchrl_maple.errors import ConfigError, ObservationError, UnknownNameError
 from torchrl_maple.modules import ContextExtractor, make_actor
 
 
@@ -269,16 +269,15 @@ def load_policy(path, *, env_id: str | None = None) -> DeployedPolicy:
     The networks are rebuilt from the saved config and checked against the weights; a
     checkpoint of another shape raises :class:`PolicyLoadError`.
     """
-    import_run_algorithm(path)
+    check_run_algorithm(path)
     return policy_from_checkpoint(read_checkpoint(path, env_id=env_id))
 
 
-def import_run_algorithm(path) -> str | None:
-    """Import the module that registers the run's algorithm when it is not built in (the run's
-    ``.hydra/config.yaml`` names it, ``algo.module``), so that its checkpoints have a reader;
-    the module's name, or ``None``."""
-    import importlib
-
+def check_run_algorithm(path) -> str | None:
+    """The module that registers the run's algorithm when it is not built in (the run's
+    ``.hydra/config.yaml`` names it, ``algo.module``), or ``None``. Loading never imports it:
+    a file on disk must not choose code to run, so an algorithm that is not registered yet is
+    refused with the import that registers it."""
     import yaml
 
     if not isinstance(path, (str, os.PathLike)):
@@ -291,6 +290,13 @@ def import_run_algorithm(path) -> str | None:
     except (OSError, yaml.YAMLError, AttributeError):
         return None
     module = algo.get("module") if isinstance(algo, dict) else None
-    if module and algo.get("name") not in algorithm_names():
-        importlib.import_module(str(module))
+    name = algo.get("name") if isinstance(algo, dict) else None
+    if module and name not in algorithm_names():
+        raise UnknownNameError(
+            "algo",
+            name,
+            f"is not a registered algorithm (the run {run} names its module {module!r}, which "
+            "loading never imports)",
+            f"import {module} (it registers {name!r}) before load_policy",
+        )
     return module
