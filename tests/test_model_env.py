@@ -387,3 +387,27 @@ def test_make_model_env_from_a_model_or_a_saved_file(tmp_path):
         make_model_env(model, ds, batch_size=6)
     with pytest.raises(ValueError, match="start_states"):
         EnsembleModelEnv(model, stats=ds.stats, termination="none").reset()
+
+
+def test_the_env_id_given_to_read_d4rl_is_the_datasets_env_downstream(tmp_path):
+    """A file whose metadata names no env: the env_id a user gives read_d4rl is the one the
+    model env (termination, action bounds) uses, D4RL names resolved to their v5 env."""
+    import h5py
+
+    from torchrl_maple.data import read_d4rl, write_d4rl
+
+    ds = collect_dataset("Pendulum-v1", 300, seed=0, progress=False)
+    path = write_d4rl(tmp_path / "p.hdf5", ds.data, {"quality": "random"})
+    with h5py.File(path, "a") as f:  # a file that names no env at all
+        for group in (f, f.get("metadata")):
+            if group is not None and "env_id" in group.attrs:
+                del group.attrs["env_id"]
+        if "metadata/env_id" in f:
+            del f["metadata/env_id"]
+    assert read_d4rl(path).env_id is None
+    given = read_d4rl(path, env_id="Pendulum-v1")
+    assert given.env_id == "Pendulum-v1"
+    model = GaussianEnsemble(3, 1, num_members=3, num_elites=2, hidden=8, layers=1, stats=ds.stats)
+    env = make_model_env(model, given, batch_size=8)  # no termination= needed
+    check_env_specs(env)
+    assert env.action_spec.space.high.max().item() == 2.0  # Pendulum's bounds, not (-1, 1)

@@ -20,7 +20,7 @@ from tensordict import TensorDict
 
 from torchrl_maple import keys as K
 from torchrl_maple.data.errors import DatasetError
-from torchrl_maple.data.gym_utils import env_dims
+from torchrl_maple.data.gym_utils import env_dims, resolve_gym_id
 from torchrl_maple.data.stats import DatasetStats, compute_stats
 from torchrl_maple.io import check_path_type, to_strict_json
 
@@ -259,7 +259,8 @@ def read_d4rl(path: str | os.PathLike, env_id: str | None = None) -> OfflineData
     Args:
         path: the ``.hdf5`` file.
         env_id: if given, observation and action dims are checked against this gymnasium env
-            (D4RL names such as ``hopper-medium-v2`` resolve to their v5 env).
+            (D4RL names such as ``hopper-medium-v2`` resolve to their v5 env), and a file whose
+            metadata names no env gets this one as its ``env_id``.
 
     Raises:
         DatasetError: naming the file, the key and the problem, for any bad input.
@@ -273,6 +274,10 @@ def read_d4rl(path: str | os.PathLike, env_id: str | None = None) -> OfflineData
     path = Path(path)
     arrays, infos, metadata = _open_arrays(path)
     _validate(path, arrays, env_id)
+    if env_id is not None and not metadata.get("env_id"):
+        # the env a user names is the dataset's env for everything downstream (model env,
+        # termination, scores) when the file itself names none
+        metadata = {**metadata, "env_id": resolve_gym_id(env_id)}
     obs = arrays["observations"].astype(np.float32)
     n = len(obs)
     terminals = arrays["terminals"].reshape(-1).astype(bool)
