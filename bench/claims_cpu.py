@@ -38,6 +38,7 @@ from torchrl_maple.deploy import load_policy
 from torchrl_maple.envs.perturb import CLAIMS_CPU_WORLDS, parse_perturbation, register_perturbed_env
 from torchrl_maple.errors import ResultsError
 from torchrl_maple.evaluation import evaluate, gym_env_factory, make_eval_env
+from torchrl_maple.report import aggregate_rows
 from torchrl_maple.summaries import read_summary
 
 ALGO_ORDER = ("maple", "maple200", "mopo", "cql", "bc", "iql", "td3bc")
@@ -166,22 +167,21 @@ def context_separation(contexts: dict[str, np.ndarray], seed: int = 0) -> dict:
     }
 
 
-def iqm(values) -> float:
-    """Interquartile mean (rliable's IQM of a flat sample)."""
-    x = np.sort(np.asarray(values, dtype=float))
-    n = len(x)
-    lo, hi = int(math.floor(0.25 * n)), int(math.ceil(0.75 * n))
-    return float(x[lo:hi].mean()) if hi > lo else float(x.mean())
-
-
-def iqm_ci(groups: list[list[float]], reps: int = 2000, seed: int = 0) -> tuple[float, float]:
-    """95% stratified-bootstrap CI of the IQM: runs resampled within each task-dataset."""
-    rng = np.random.default_rng(seed)
-    stats = []
-    for _ in range(reps):
-        sample = [v for g in groups for v in rng.choice(g, size=len(g), replace=True)]
-        stats.append(iqm(sample))
-    return float(np.quantile(stats, 0.025)), float(np.quantile(stats, 0.975))
+def world_aggregates(cells: list[dict], world: str) -> dict[str, dict]:
+    """IQM and mean of the deployed scores in ``world`` over all (task-dataset, seed) runs, with
+    95% stratified-bootstrap CIs: the report's rliable aggregation
+    (:func:`torchrl_maple.report.aggregate_rows`), each cell read as a run's last score."""
+    runs = [
+        {
+            "algo": c["algo"],
+            "task": f"{c['task']}/{c['dataset']}",
+            "seed": c["seed"],
+            "last_normalized_score": c["score"],
+        }
+        for c in cells
+        if c["world"] == world
+    ]
+    return {row["algo"]: row for row in aggregate_rows(runs)}
 
 
 def _mean_std(values) -> str:
@@ -321,18 +321,16 @@ def table(result: dict) -> str:
         "| algo | " + " | ".join(worlds) + " |",
         "|---|" + "---|" * len(worlds),
     ]
+    aggregates = {world: world_aggregates(cells, world) for world in worlds}
     for algo in [a for a in ALGO_ORDER if any(c["algo"] == a for c in cells)]:
         row = [LABELS.get(algo, algo)]
         for world in worlds:
-            groups = {}
-            for c in cells:
-                if c["algo"] == algo and c["world"] == world:
-                    groups.setdefault((c["task"], c["dataset"]), []).append(c["score"])
-            if not groups:
-                row.append("-")
-                continue
-            lo, hi = iqm_ci(list(groups.values()))
-            row.append(f"{iqm([v for g in groups.values() for v in g]):.1f} [{lo:.1f}, {hi:.1f}]")
+            agg = aggregates[world].get(algo)
+            row.append(
+                "-"
+                if agg is None
+                else f"{agg['iqm']:.1f} [{agg['iqm_low']:.1f}, {agg['iqm_high']:.1f}]"
+            )
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 

@@ -44,9 +44,27 @@ def test_context_separation_tells_separated_worlds_from_mixed_ones():
 
 
 def test_iqm_is_the_mean_of_the_middle_half():
-    assert claims_cpu.iqm([0, 1, 2, 3, 4, 5, 6, 100]) == pytest.approx(3.5)
-    lo, hi = claims_cpu.iqm_ci([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
-    assert 1.0 <= lo <= claims_cpu.iqm([1, 2, 3, 4, 5, 6]) <= hi <= 6.0
+    def cell(algo, seed, score, task="Pendulum-v1"):
+        return {
+            "task": task,
+            "dataset": "medium",
+            "algo": algo,
+            "seed": seed,
+            "world": "original",
+            "score": score,
+        }
+
+    cells = [cell("bc", s, v) for s, v in enumerate([0, 1, 2, 3, 4, 5, 6, 100])]
+    cells.append(cell("bc", 0, 50.0) | {"world": "harder"})  # another world: not counted
+    assert claims_cpu.world_aggregates(cells, "original")["bc"]["iqm"] == pytest.approx(3.5)
+    two = [
+        cell("mopo", s, v, task)
+        for task, values in (("Pendulum-v1", (1.0, 2.0, 3.0)), ("Reacher-v5", (4.0, 5.0, 6.0)))
+        for s, v in enumerate(values)
+    ]
+    agg = claims_cpu.world_aggregates(two, "original")["mopo"]
+    assert agg["iqm"] == pytest.approx(3.5)  # the middle half of 1..6
+    assert 1.0 <= agg["iqm_low"] <= agg["iqm"] <= agg["iqm_high"] <= 6.0
 
 
 def test_verdicts():
