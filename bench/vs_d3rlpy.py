@@ -237,6 +237,13 @@ def table(results: dict, algos, libs) -> str:
     return "\n".join(lines)
 
 
+def finished_runs(path: Path, updates: int) -> list[dict]:
+    """The runs of an earlier invocation that trained ``updates`` updates (``--resume``)."""
+    if not path.is_file():
+        return []
+    return [r for r in json.loads(path.read_text())["results"] if r["updates"] == updates]
+
+
 LIB_NAMES = {"ours": "this project", "d3rlpy": "d3rlpy"}
 
 
@@ -254,6 +261,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--out", default="bench_vs_d3rlpy")
     p.add_argument("--cost-updates", type=int, default=0, help="N > 0: also time N bare updates")
     p.add_argument("--cost-only", action="store_true", help="only the --cost-updates timing")
+    p.add_argument(
+        "--resume", action="store_true", help="keep DIR/results.json's finished runs, run the rest"
+    )
     args = p.parse_args(argv)
     if args.updates < 1 or args.eval_every < 1 or args.updates % args.eval_every:
         print("error: --updates must be a positive multiple of --eval-every", file=sys.stderr)
@@ -269,10 +279,13 @@ def main(argv: list[str] | None = None) -> dict:
     runner = {"ours": run_ours, "d3rlpy": run_d3rlpy}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    results = []
+    results = finished_runs(out / "results.json", args.updates) if args.resume else []
+    done = {(r["algo"], r["lib"], r["seed"]) for r in results}
     for algo in algos:
         for lib in libs:
             for seed in (int(s) for s in args.seeds.split(",")):
+                if (algo, lib, seed) in done:
+                    continue
                 res = runner[lib](ds, algo, seed, args)
                 results.append(
                     {"algo": algo, "lib": lib, "seed": seed, **res, "updates": args.updates}
