@@ -237,6 +237,55 @@ def table(results: dict, algos, libs) -> str:
     return "\n".join(lines)
 
 
+def _seed_scores(results, algo: str, lib: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per seed: the last evaluation's score and the mean over every evaluation."""
+    runs = [r for r in results if r["algo"] == algo and r["lib"] == lib]
+    curves = [np.array([s for _, s in r["curve"]], dtype=float) for r in runs]
+    return np.array([c[-1] for c in curves]), np.array([c.mean() for c in curves])
+
+
+def verdicts(results, algos) -> dict:
+    """Ours against d3rlpy's seed spread, per algo: "within or above" when our seeds' mean is at
+    least d3rlpy's lowest seed, for the last evaluation and for the mean over the curve."""
+    out = {}
+    for algo in algos:
+        ours, theirs = _seed_scores(results, algo, "ours"), _seed_scores(results, algo, "d3rlpy")
+        if not len(ours[0]) or not len(theirs[0]):
+            continue
+        row = {}
+        for i, what in enumerate(("last", "curve_mean")):
+            mine, ref = ours[i], theirs[i]
+            row[what] = {
+                "ours": [round(float(v), 1) for v in mine],
+                "d3rlpy": [round(float(v), 1) for v in ref],
+                "ours_mean": round(float(mine.mean()), 1),
+                "d3rlpy_range": [round(float(ref.min()), 1), round(float(ref.max()), 1)],
+                "within_or_above": bool(mine.mean() >= ref.min()),
+            }
+        out[algo] = row
+    return out
+
+
+def verdict_table(verdict: dict) -> str:
+    lines = [
+        "| algo | last: ours (seeds) | last: d3rlpy (seeds) | curve mean: ours "
+        "| curve mean: d3rlpy | within d3rlpy's spread or above (last / curve mean) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for algo, row in verdict.items():
+        last, mean = row["last"], row["curve_mean"]
+
+        def seeds(v):
+            return f"{np.mean(v):.1f} ({', '.join(f'{x:.1f}' for x in v)})"
+
+        yes = " / ".join("yes" if r["within_or_above"] else "no" for r in (last, mean))
+        lines.append(
+            f"| {algo} | {seeds(last['ours'])} | {seeds(last['d3rlpy'])} | {seeds(mean['ours'])} "
+            f"| {seeds(mean['d3rlpy'])} | {yes} |"
+        )
+    return "\n".join(lines)
+
+
 def finished_runs(path: Path, updates: int) -> list[dict]:
     """The runs of an earlier invocation that trained ``updates`` updates (``--resume``)."""
     if not path.is_file():
@@ -292,6 +341,9 @@ def main(argv: list[str] | None = None) -> dict:
                 )
                 atomic_write_json({"results": results}, out / "results.json")
     report = {"results": results, "table": table(results, algos, libs)}
+    report["verdicts"] = verdicts(results, algos)
+    if report["verdicts"]:
+        report["table"] += "\n\n" + verdict_table(report["verdicts"])
     if args.cost_updates > 0:
         report["cost_ms_per_update"] = cost(ds, algos, args.cost_updates)
     atomic_write_json(report, out / "results.json")
