@@ -5,22 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from torchrl_maple.configs.base import SectionConfig
-from torchrl_maple.ranges import number_in, positive_int
+from torchrl_maple.ranges import positive_int
+from torchrl_maple.trainers.maple import check_schedule
 
 __all__ = ["MapleTrainerConfig"]
 
-TRAINER_INTS = (
-    "rollout_batch_size",
-    "model_pool_size",
-    "batch_size",
-    "steps_per_epoch",
-    "epochs",
-    "refresh_every",
-    "eval_every",
-    "eval_episodes",
-    "checkpoint_every",
-)
-"""The trainer's counts: integers ``>= 1`` (with the upper bounds of ``UPPER_BOUNDS``)."""
+TRAINER_INTS = ("refresh_every", "eval_every", "eval_episodes", "checkpoint_every")
+"""The trainer's counts beside the schedule's (``trainers.maple.SCHEDULE_INTS``): integers
+``>= 1`` (with the upper bounds of ``UPPER_BOUNDS``)."""
 
 
 @dataclass
@@ -61,9 +53,7 @@ class MapleTrainerConfig(SectionConfig):
     section = "trainer"
 
     def check(self) -> None:
+        check_schedule(self, self.key)
         for name in TRAINER_INTS:
             positive_int(self.key(name), getattr(self, name))
         positive_int(self.key("eval_max_steps"), self.eval_max_steps, optional=True)
-        number_in(self.key("real_ratio"), self.real_ratio, 0.0, 1.0)
-        number_in(self.key("lr"), self.lr, 0.0, open_low=True)
-        number_in(self.key("tau"), self.tau, 0.0, 1.0, open_low=True)

@@ -76,18 +76,22 @@ class MapleConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in (
-            "horizon",
-            "rollout_batch_size",
-            "model_pool_size",
-            "batch_size",
-            "steps_per_epoch",
-            "epochs",
-        ):
-            positive_int(f"MapleConfig.{name}", getattr(self, name))
-        number_in("MapleConfig.real_ratio", self.real_ratio, 0.0, 1.0)
-        number_in("MapleConfig.lr", self.lr, 0.0, open_low=True)
-        number_in("MapleConfig.tau", self.tau, 0.0, 1.0, open_low=True)
+        positive_int("MapleConfig.horizon", self.horizon)
+        check_schedule(self, lambda name: f"MapleConfig.{name}")
+
+
+SCHEDULE_INTS = ("rollout_batch_size", "model_pool_size", "batch_size", "steps_per_epoch", "epochs")
+"""The schedule's counts: integers ``>= 1``."""
+
+
+def check_schedule(settings, key) -> None:
+    """The one check of the schedule's values, for :class:`MapleConfig` and the typed
+    :class:`~torchrl_maple.configs.MapleTrainerConfig`; ``key(name)`` names a field in errors."""
+    for name in SCHEDULE_INTS:
+        positive_int(key(name), getattr(settings, name))
+    number_in(key("real_ratio"), settings.real_ratio, 0.0, 1.0)
+    number_in(key("lr"), settings.lr, 0.0, open_low=True)
+    number_in(key("tau"), settings.tau, 0.0, 1.0, open_low=True)
 
 
 @torch.no_grad()
