@@ -15,7 +15,7 @@ REFERENCE_SCORES: dict[str, tuple[float, float]] = {
     "halfcheetah": (-280.178953, 12135.0),
     "walker2d": (1.629008, 4592.3),
     "pendulum": (-1207.56, -184.55),
-    "inverteddoublependulum": (49.09, 9354.04),
+    "inverteddoublependulum": (49.09, 9355.03),
 }
 """family -> (random return, expert return), D4RL's ``REF_MIN_SCORE`` / ``REF_MAX_SCORE``.
 
