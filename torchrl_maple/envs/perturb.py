@@ -44,12 +44,15 @@ CLASSIC_FIELDS: dict[str, str] = {"gravity": "g", "mass": "m"}
 """perturbation name -> the attribute it scales in a classic-control env (Pendulum-v1)."""
 
 CLAIMS_CPU_WORLDS: dict[str, dict[str, str]] = {
-    "InvertedDoublePendulum-v5": {"harder": "gravity:1.5", "easier": "gravity:0.5"},
+    "InvertedDoublePendulum-v5": {"harder": "gravity:2", "easier": "gravity:0.5"},
     "Pendulum-v1": {"harder": "mass:1.5", "easier": "mass:0.5"},
 }
-"""The changed worlds of the CPU-scale claims suite, chosen before any result: the poles of
-InvertedDoublePendulum fall faster (gravity x 1.5) or slower (x 0.5); Pendulum's torque moves
-a heavier (mass x 1.5: ``3 u / (m l^2)``) or lighter (x 0.5) rod against the same gravity."""
+"""The changed worlds of the CPU-scale claims suite, chosen before any result of its methods:
+the poles of InvertedDoublePendulum fall faster (gravity x 2) or slower (x 0.5); Pendulum's
+torque moves a heavier (mass x 1.5: ``3 u / (m l^2)``) or lighter (x 0.5) rod against the same
+gravity. IDP's are a second choice, made by a rule written down before its candidates were
+measured on the behaviour snapshots (a first choice, gravity x 1.5, did not move the behaviour
+policy's return; docs/results/claims_cpu/README.md)."""
 
 FACTOR_RANGE = (0.01, 100.0)
 """Allowed factors: the paper scales by 0.5 and 1.5; beyond x100 (or below x0.01) MuJoCo's
