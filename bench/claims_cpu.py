@@ -6,7 +6,9 @@ that the adaptable policy loses least when the dynamics change (Table 5), becaus
 recipes (``ROOT/<task>/<algo>/seed_<seed>/summary.json``), and
 
 1. marks each run converged when its last three evaluations lie within ``--tolerance``
-   normalized points of each other (the suite's rule, fixed before the runs);
+   normalized points of each other (the suite's rule, fixed before the runs), and by a second
+   rule that also reads the evaluations' precision: within ``max(--tolerance, 3.31 SE)``
+   (``converged_within_noise``);
 2. deploys every final policy in the original world and in each changed world of its env
    (``CLAIMS_CPU_WORLDS``): ``--episodes`` deterministic episodes, seeded ``--eval-seed + i``, one
    protocol for all; each result is cached beside the run (``eval/claims_<world>.json``), so a
@@ -71,6 +73,58 @@ def converged(curve: list[dict], tolerance: float) -> tuple[bool, float | None]:
         return False, None
     spread = max(scores[-3:]) - min(scores[-3:])
     return spread <= tolerance, spread
+
+
+RANGE_OF_THREE_P95 = 3.31
+"""The 95th percentile of the range of three draws of one normal distribution, in its stds."""
+
+
+def return_stds(run_dir: Path, summary: dict) -> list[float | None]:
+    """Each evaluation's episode-return std: the summary's ``curve[i].return_std``, else (runs
+    written before the summary kept it) the logger's ``eval/return_std.csv``, row for row."""
+    curve = summary.get("curve") or []
+    stds = [p.get("return_std") for p in curve]
+    if curve and all(v is not None for v in stds):
+        return stds
+    csvs = sorted(run_dir.glob("logs/*/scalars/eval/return_std.csv"))
+    if not csvs:
+        return [None] * len(curve)
+    rows = [line.split(",") for line in csvs[0].read_text().split()]
+    values = [float(v) for _, v in rows]
+    return values[-len(curve) :] if len(values) >= len(curve) else [None] * len(curve)
+
+
+def score_per_return(curve: list[dict]) -> float | None:
+    """Normalized points per unit of return, read off the curve (the score is linear in the
+    return, whatever reference the run used)."""
+    pts = [
+        (p["return"], p["normalized_score"]) for p in curve if p.get("normalized_score") is not None
+    ]
+    if len(pts) < 2:
+        return None
+    (r0, s0), (r1, s1) = min(pts), max(pts)
+    return None if r1 == r0 else (s1 - s0) / (r1 - r0)
+
+
+def converged_within_noise(
+    curve: list[dict], stds: list, episodes: int, tolerance: float
+) -> tuple[bool, float | None, float | None]:
+    """The second rule: the last three evaluations within ``max(tolerance, 3.31 SE)`` points,
+    ``SE`` an ``episodes``-episode evaluation's standard error from their own episode spread
+    (pooled). A policy whose expected score stands still passes 95 % of the time whatever the
+    spread of its episodes; the first rule's fixed 5 points are below one SE for a policy
+    whose episodes spread as BC's do on Pendulum. Returns ``(ok, spread, threshold)``."""
+    scores = [p["normalized_score"] for p in curve if p.get("normalized_score") is not None]
+    last = [sd for sd in stds[-3:] if sd is not None]
+    unit = score_per_return(curve)
+    if len(scores) < 3 or len(last) < 3:
+        return False, None, None
+    spread = max(scores[-3:]) - min(scores[-3:])
+    if unit is None:  # a flat curve: no scale, and nothing moved
+        return spread <= tolerance, spread, tolerance
+    se = abs(unit) * math.sqrt(sum(sd * sd for sd in last) / 3) / math.sqrt(episodes)
+    threshold = max(tolerance, RANGE_OF_THREE_P95 * se)
+    return spread <= threshold, spread, threshold
 
 
 def _contexts(rollouts: list) -> np.ndarray | None:
@@ -204,6 +258,12 @@ def build(runs: list[dict], args) -> dict:
         env_id, algo, seed = s["env_id"], s["algo"], int(s["seed"])
         quality = s["task"].split("-", 1)[1] if "-" in s["task"] else s["task"]
         ok, spread = converged(s.get("curve") or [], args.tolerance)
+        ok_noise, _, threshold = converged_within_noise(
+            s.get("curve") or [],
+            return_stds(run["dir"], s),
+            int((s.get("protocol") or {}).get("episodes") or 10),
+            args.tolerance,
+        )
         worlds = {"original": None, **CLAIMS_CPU_WORLDS.get(env_id, {})}
         curves.setdefault(s["task"], {}).setdefault(algo, []).append(
             [(p["updates"], p["normalized_score"]) for p in s.get("curve") or []]
@@ -216,6 +276,8 @@ def build(runs: list[dict], args) -> dict:
                 "seed": seed,
                 "converged": ok,
                 "last3_spread": spread,
+                "converged_within_noise": ok_noise,
+                "noise_threshold": None if threshold is None else round(threshold, 2),
                 "last_score": s.get("last_normalized_score"),
                 "best_score": s.get("best_normalized_score"),
                 "updates": s.get("updates"),
@@ -234,6 +296,7 @@ def build(runs: list[dict], args) -> dict:
                     "score": round(out["normalized_score"], 2),
                     "return": round(out["return"], 2),
                     "converged": ok,
+                    "converged_within_noise": ok_noise,
                 }
             )
             if out.get("context") is not None:
@@ -287,7 +350,7 @@ def table(result: dict) -> str:
     cells = result["cells"]
     worlds = ["original", "harder", "easier"]
     lines = [
-        "| task | dataset | algo | converged | " + " | ".join(worlds) + " |",
+        "| task | dataset | algo | converged (within noise) | " + " | ".join(worlds) + " |",
         "|---|---|---|---|" + "---|" * len(worlds),
     ]
     keys = sorted(
@@ -304,7 +367,8 @@ def table(result: dict) -> str:
             task,
             dataset,
             LABELS.get(algo, algo),
-            f"{sum(r['converged'] for r in runs)}/{len(runs)}",
+            f"{sum(r['converged'] for r in runs)}/{len(runs)} "
+            f"({sum(bool(r.get('converged_within_noise')) for r in runs)}/{len(runs)})",
         ]
         for world in worlds:
             v = [
@@ -385,6 +449,10 @@ def main(argv=None) -> int:
             "seed": args.eval_seed,
             "deterministic": True,
             "converged_rule": f"last 3 evaluations within {args.tolerance} points",
+            "converged_within_noise_rule": (
+                f"last 3 evaluations within max({args.tolerance} points, "
+                f"{RANGE_OF_THREE_P95} x the evaluation's standard error)"
+            ),
         },
         "cells": result["cells"],
         "runs": result["runs"],

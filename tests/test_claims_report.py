@@ -92,3 +92,30 @@ def test_claims_compare_maple_with_mopo_and_the_losses_under_changed_worlds():
     out = claims_cpu.claims({"cells": cells, "separation": sep})
     # (a) 60 >= 50; (b) harder: MAPLE loses 5 < 30, 20; easier: MAPLE -10 vs MOPO -10, BC -30
     assert out == {"a": "supported", "b": "mixed", "c": "supported"}
+
+
+def test_converged_within_noise_matches_a_hand_computation():
+    # returns -1000 .. 0 map to scores 0 .. 100: 0.1 points a unit of return
+    returns = (-1000.0, -300.0, -180.0, -200.0)  # the last three: scores 70, 82, 80
+    curve = [{"return": r, "normalized_score": r / 10 + 100} for r in returns]
+    # episode std 300 -> SE = 0.1 * 300 / sqrt(50) = 4.2426, threshold 3.31 SE = 14.04 >= 12
+    ok, spread, threshold = claims_cpu.converged_within_noise(curve, [300.0] * 4, 50, 5.0)
+    assert ok and spread == pytest.approx(12.0)
+    assert threshold == pytest.approx(3.31 * 4.2426, rel=1e-4)
+    # narrow episodes: the threshold is the tolerance, and 12 points is a trend
+    ok, _, threshold = claims_cpu.converged_within_noise(curve, [10.0] * 4, 50, 5.0)
+    assert not ok and threshold == 5.0
+    # 20 points exceed even the wide episodes' 14.04
+    wide = curve[:3] + [{"return": -100.0, "normalized_score": 90.0}]
+    assert not claims_cpu.converged_within_noise(wide, [300.0] * 4, 50, 5.0)[0]
+    assert claims_cpu.converged_within_noise(curve, [None] * 4, 50, 5.0) == (False, None, None)
+
+
+def test_return_stds_fall_back_to_the_loggers_csv(tmp_path):
+    summary = {"curve": [{"return": 1.0, "normalized_score": 1.0}] * 2}
+    csv = tmp_path / "logs" / "bc" / "scalars" / "eval" / "return_std.csv"
+    csv.parent.mkdir(parents=True)
+    csv.write_text("1,3.0\n2,4.5\n")
+    assert claims_cpu.return_stds(tmp_path, summary) == [3.0, 4.5]
+    summary["curve"] = [{"return_std": 7.0}, {"return_std": 8.0}]
+    assert claims_cpu.return_stds(tmp_path, summary) == [7.0, 8.0]  # the summary's own first

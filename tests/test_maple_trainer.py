@@ -167,6 +167,9 @@ def test_trainer_is_a_torchrl_trainer_with_named_stages(pendulum, tmp_path):
     ]
     assert [m["custom/answer"] for m in trainer.history] == [42.0, 42.0]
     assert summary["epochs"] == 2 and [c["epoch"] for c in summary["curve"]] == [1, 2]
+    # each point keeps its evaluation's episode spread (the claims suite's second rule reads it)
+    stds = [m["eval/return_std"] for m in trainer.history]
+    assert [c["return_std"] for c in summary["curve"]] == stds and all(sd >= 0 for sd in stds)
     for key in ("last_return", "best_return", "best_epoch", "seconds"):
         assert key in summary
     # the claims suite's Pendulum references (random -1207.56, expert -184.55), by hand

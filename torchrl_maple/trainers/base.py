@@ -325,7 +325,12 @@ class OfflineTrainer(Trainer):
     # ------------------------------------------------------------------ results
     def summary(self) -> dict:
         scores = [
-            (m["epoch"], m.get("eval/normalized_score"), m.get("eval/return"))
+            (
+                m["epoch"],
+                m.get("eval/normalized_score"),
+                m.get("eval/return"),
+                m.get("eval/return_std"),
+            )
             for m in self.history
             if "eval/return" in m
         ]
@@ -339,7 +344,10 @@ class OfflineTrainer(Trainer):
                 best_return=best[2],
                 best_normalized_score=best[1],
                 best_epoch=best[0],
-                curve=[{"epoch": e, "return": r, "normalized_score": s} for e, s, r in scores],
+                curve=[
+                    {"epoch": e, "return": r, "return_std": sd, "normalized_score": s}
+                    for e, s, r, sd in scores
+                ],
             )
         return out
 
