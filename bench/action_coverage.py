@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from dataset_audit import policy_noise  # bench/, beside this script
 
-from torchrl_maple import keys as K
 from torchrl_maple.behavior.manifest import snapshot_file
-from torchrl_maple.behavior.policy import SnapshotPolicy, squashed_action
+from torchrl_maple.behavior.policy import SnapshotPolicy
 from torchrl_maple.data import collect_dataset, normalized_score
 
 
@@ -43,16 +43,6 @@ class NoisyPolicy:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         action = self.policy(obs)
         return action + self.noise * self.rng.standard_normal(action.shape).astype(action.dtype)
-
-
-def noise_share(data, snapshot: SnapshotPolicy) -> float:
-    """The share of the recorded actions' variance that is not the noiseless action."""
-    actions = data[K.ACTION]
-    with torch.no_grad():
-        mode = squashed_action(
-            snapshot.net, data[K.OBSERVATION], snapshot.low, snapshot.high, deterministic=True
-        )
-    return float((actions - mode).var(0).sum() / actions.var(0).sum())
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -71,7 +61,8 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"error: --out {args.out} exists; remove it or choose another", file=sys.stderr)
         raise SystemExit(2)
     torch.set_num_threads(1)
-    snapshot = SnapshotPolicy(snapshot_file(args.env, args.snapshot), seed=args.seed)
+    path = snapshot_file(args.env, args.snapshot)
+    snapshot = SnapshotPolicy(path, seed=args.seed)
     behavior = f"{args.snapshot}+gauss({args.noise:g})"
     ds = collect_dataset(
         args.env,
@@ -89,7 +80,7 @@ def main(argv: list[str] | None = None) -> dict:
         "behavior": behavior,
         "return_mean": ret,
         "normalized": None if ret is None else round(float(normalized_score(ret, args.env)), 1),
-        "noise_share_of_action_variance": round(noise_share(ds.data, snapshot), 3),
+        "noise_share_of_action_variance": round(policy_noise(ds.data, path)["noise_share"], 3),
     }
     print(json.dumps(out))
     return out
