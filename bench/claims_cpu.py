@@ -84,7 +84,7 @@ def return_stds(run_dir: Path, summary: dict) -> list[float | None]:
     written before the summary kept it) the logger's ``eval/return_std.csv``, row for row."""
     curve = summary.get("curve") or []
     stds = [p.get("return_std") for p in curve]
-    if curve and all(v is not None for v in stds):
+    if not curve or all(v is not None for v in stds):
         return stds
     csvs = sorted(run_dir.glob("logs/*/scalars/eval/return_std.csv"))
     if not csvs:
@@ -114,17 +114,14 @@ def converged_within_noise(
     (pooled). A policy whose expected score stands still passes 95 % of the time whatever the
     spread of its episodes; the first rule's fixed 5 points are below one SE for a policy
     whose episodes spread as BC's do on Pendulum. Returns ``(ok, spread, threshold)``."""
-    scores = [p["normalized_score"] for p in curve if p.get("normalized_score") is not None]
     last = [sd for sd in stds[-3:] if sd is not None]
-    unit = score_per_return(curve)
-    if len(scores) < 3 or len(last) < 3:
+    if len(last) < 3:
         return False, None, None
-    spread = max(scores[-3:]) - min(scores[-3:])
-    if unit is None:  # a flat curve: no scale, and nothing moved
-        return spread <= tolerance, spread, tolerance
-    se = abs(unit) * math.sqrt(sum(sd * sd for sd in last) / 3) / math.sqrt(episodes)
-    threshold = max(tolerance, RANGE_OF_THREE_P95 * se)
-    return spread <= threshold, spread, threshold
+    unit = score_per_return(curve)  # None: a flat curve, no scale, and nothing moved
+    se = 0.0 if unit is None else abs(unit) * math.sqrt(sum(sd * sd for sd in last) / 3)
+    threshold = max(tolerance, RANGE_OF_THREE_P95 * se / math.sqrt(episodes))
+    ok, spread = converged(curve, threshold)
+    return ok, spread, (None if spread is None else threshold)
 
 
 def _contexts(rollouts: list) -> np.ndarray | None:
@@ -257,16 +254,17 @@ def build(runs: list[dict], args) -> dict:
         s = run["summary"]
         env_id, algo, seed = s["env_id"], s["algo"], int(s["seed"])
         quality = s["task"].split("-", 1)[1] if "-" in s["task"] else s["task"]
-        ok, spread = converged(s.get("curve") or [], args.tolerance)
+        curve = s.get("curve") or []
+        ok, spread = converged(curve, args.tolerance)
         ok_noise, _, threshold = converged_within_noise(
-            s.get("curve") or [],
+            curve,
             return_stds(run["dir"], s),
             int((s.get("protocol") or {}).get("episodes") or 10),
             args.tolerance,
         )
         worlds = {"original": None, **CLAIMS_CPU_WORLDS.get(env_id, {})}
         curves.setdefault(s["task"], {}).setdefault(algo, []).append(
-            [(p["updates"], p["normalized_score"]) for p in s.get("curve") or []]
+            [(p["updates"], p["normalized_score"]) for p in curve]
         )
         runs_out.append(
             {
