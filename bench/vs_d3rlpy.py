@@ -15,6 +15,10 @@ algorithms with the settings of its reproduction scripts (``d3rlpy_config``). On
 (per algo: the normalized score at each evaluation, one column per library, seeds averaged),
 and prints the table; ``--cost-updates N`` adds each side's process-time ms per bare update
 (ours: ``bench/baselines.py``'s lean path; d3rlpy: ``update`` on sampled batches) and the ratio.
+
+``--resume`` keeps ``DIR/results.json``'s finished runs and continues a killed run from its last
+evaluation: ours from its checkpoint (``BaselineTrainer``: weights, optimiser, RNG, curve),
+d3rlpy's from its saved weights and optimiser states (``run_d3rlpy``).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from tensordict.nn import TensorDictModule
 
 from torchrl_maple import keys as K
 from torchrl_maple.data import read_d4rl
+from torchrl_maple.errors import MapleError
 from torchrl_maple.evaluation import evaluate, gym_env_factory
 from torchrl_maple.io import atomic_write_json, atomic_write_text
 
@@ -51,9 +56,12 @@ def our_hparams(algo: str, task: str | None) -> dict:
 
 
 def run_ours(ds, algo: str, seed: int, args) -> dict:
+    from torchrl.record.loggers.csv import CSVLogger
+
     from torchrl_maple.baselines import BaselineTrainer, OfflineConfig, make_baseline
     from torchrl_maple.envs import env_action_bounds
 
+    hparams = our_hparams(algo, args.task)
     b = make_baseline(
         algo,
         ds.observation_dim,
@@ -61,7 +69,7 @@ def run_ours(ds, algo: str, seed: int, args) -> dict:
         action_bounds=env_action_bounds(args.env),
         obs_mean=ds.stats.obs_mean,
         obs_std=ds.stats.obs_std,
-        hparams=our_hparams(algo, args.task),
+        hparams=hparams,
         seed=seed,
     )
     config = OfflineConfig(
@@ -71,16 +79,55 @@ def run_ours(ds, algo: str, seed: int, args) -> dict:
         eval_seed=EVAL_SEED,
         seed=seed,
     )
-    from torchrl.record.loggers.csv import CSVLogger
-
-    # each evaluation's score as it comes (OUT/ours_<algo>_<seed>/)
+    run_dir = Path(args.out) / f"ours_{algo}_{seed}"
+    # each evaluation's score as it comes (OUT/ours_<algo>_<seed>/), a checkpoint after each
     logger = CSVLogger(f"ours_{algo}_{seed}", log_dir=str(args.out))
-    trainer = BaselineTrainer(ds, b, config, args.env, logger=logger, progress=False)
-    t0 = time.process_time()
+    trainer = BaselineTrainer(
+        ds,
+        b,
+        config,
+        args.env,
+        logger=logger,
+        progress=False,
+        checkpoint_dir=run_dir / "checkpoints",
+        resume=args.resume,
+        run_config=_run_config(args, algo, seed, hparams),
+    )
+    clock = _CpuClock(run_dir / "cpu_seconds.json", args.resume)
+    trainer.register_op("checkpoint", lambda: clock.save(trainer.epoch))
     summary = trainer.train()
-    cpu = time.process_time() - t0
     curve = [(p["updates"], p.get("normalized_score")) for p in summary["curve"]]
-    return {"curve": curve, "cpu_seconds": cpu, "hparams": b.hparams}
+    return {"curve": curve, "cpu_seconds": clock.total(), "hparams": b.hparams}
+
+
+def _run_config(args, algo: str, seed: int, hparams: dict) -> dict:
+    """What a resumed run must share with the one that wrote its checkpoint."""
+    return {
+        "dataset": str(Path(args.dataset).resolve()),
+        "algo": algo,
+        "seed": seed,
+        "updates": args.updates,
+        "eval_every": args.eval_every,
+        "episodes": args.episodes,
+        "hparams": dict(hparams),
+    }
+
+
+class _CpuClock:
+    """Training CPU seconds of one run over its invocations: a resumed run adds to what the
+    earlier ones recorded at their last checkpoint (``path``, written after each one)."""
+
+    def __init__(self, path: Path, resume: bool):
+        self.path, self.t0 = path, time.process_time()
+        self.before = 0.0
+        if resume and path.is_file():
+            self.before = float(json.loads(path.read_text())["cpu_seconds"])
+
+    def total(self) -> float:
+        return self.before + time.process_time() - self.t0
+
+    def save(self, epoch: int) -> None:
+        atomic_write_json({"cpu_seconds": self.total(), "epoch": epoch}, self.path)
 
 
 def d3rlpy_config(algo: str, d3rlpy):
@@ -151,21 +198,48 @@ def d3rlpy_dataset(ds, d3rlpy):
 
 
 def run_d3rlpy(ds, algo: str, seed: int, args) -> dict:
+    """d3rlpy's fit, evaluated every ``--eval-every`` updates. After each evaluation its weights
+    and optimiser states (``save_model``: torch state dicts, loaded back with torch's
+    weights-only loader) and the curve so far are kept in ``OUT/d3rlpy_<algo>_<seed>/``; with
+    ``--resume`` a killed run continues from there. The resumed part draws a new random stream
+    (``d3rlpy.seed(seed + 1000 * evaluations done)``): d3rlpy keeps no RNG state to restore."""
     import d3rlpy
 
-    d3rlpy.seed(seed)
+    run_dir = Path(args.out) / f"d3rlpy_{algo}_{seed}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    progress_file = run_dir / "progress.json"
+    progress = {"epoch": 0, "curve": [], "cpu_seconds": 0.0, "weights": None}
+    if args.resume and progress_file.is_file():
+        progress = json.loads(progress_file.read_text())
+        if progress.get("config") != _run_config(args, algo, seed, {}):
+            print(
+                f"error: {progress_file} was written by another run (dataset, seed, updates or"
+                " evaluation differ); resume with that run's arguments or use another --out",
+                file=sys.stderr,
+            )
+            raise SystemExit(2)
+    done = int(progress["epoch"])
     model = d3rlpy_config(algo, d3rlpy).create(device="cpu:0")
     dataset = d3rlpy_dataset(ds, d3rlpy)
+    d3rlpy.seed(seed + 1000 * done)
+    if done:
+        from d3rlpy.algos.utility import build_scalers_with_transition_picker
+
+        build_scalers_with_transition_picker(model, dataset)  # the same fit as fit()'s
+        model.build_with_dataset(dataset)
+        model.load_model(str(run_dir / progress["weights"]))
 
     def act(obs: torch.Tensor) -> torch.Tensor:
         flat = obs.reshape(-1, obs.shape[-1]).to(torch.float32).numpy()
         return torch.as_tensor(model.predict(flat)).reshape(*obs.shape[:-1], -1)
 
     policy = TensorDictModule(act, in_keys=[K.OBSERVATION], out_keys=[K.ACTION])
-    curve, cpu = [], 0.0
+    curve, cpu = [tuple(p) for p in progress["curve"]], float(progress["cpu_seconds"])
+    if done * args.eval_every >= args.updates:
+        return {"curve": curve, "cpu_seconds": cpu}
     fitter = model.fitter(
         dataset,
-        n_steps=args.updates,
+        n_steps=args.updates - done * args.eval_every,
         n_steps_per_epoch=args.eval_every,
         show_progress=False,
         save_interval=10**9,
@@ -181,9 +255,30 @@ def run_d3rlpy(ds, algo: str, seed: int, args) -> dict:
             seed=EVAL_SEED,
             env_id=args.env,
         )
-        curve.append((epoch * args.eval_every, res["normalized_score"]))
+        curve.append(((done + epoch) * args.eval_every, res["normalized_score"]))
+        _keep_d3rlpy_progress(model, run_dir, done + epoch, curve, cpu, args, algo, seed)
         t0 = time.process_time()
     return {"curve": curve, "cpu_seconds": cpu}
+
+
+def _keep_d3rlpy_progress(model, run_dir: Path, epoch: int, curve, cpu, args, algo, seed) -> None:
+    """Weights first (a new file), then the progress naming them, then the older weights go:
+    a kill at any point leaves a progress file whose weights exist and match its epoch."""
+    weights = f"model_{epoch:04d}.pt"
+    tmp = run_dir / (weights + ".tmp")
+    model.save_model(str(tmp))
+    tmp.replace(run_dir / weights)
+    progress = {
+        "epoch": epoch,
+        "curve": curve,
+        "cpu_seconds": cpu,
+        "weights": weights,
+        "config": _run_config(args, algo, seed, {}),
+    }
+    atomic_write_json(progress, run_dir / "progress.json")
+    for old in run_dir.glob("model_*.pt"):
+        if old.name != weights:
+            old.unlink()
 
 
 def d3rlpy_cost(ds, algo: str, updates: int, warmup: int = 20) -> float:
@@ -311,7 +406,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--cost-updates", type=int, default=0, help="N > 0: also time N bare updates")
     p.add_argument("--cost-only", action="store_true", help="only the --cost-updates timing")
     p.add_argument(
-        "--resume", action="store_true", help="keep DIR/results.json's finished runs, run the rest"
+        "--resume",
+        action="store_true",
+        help="keep DIR/results.json's finished runs; continue killed ones from their last eval",
     )
     args = p.parse_args(argv)
     if args.updates < 1 or args.eval_every < 1 or args.updates % args.eval_every:
@@ -335,7 +432,11 @@ def main(argv: list[str] | None = None) -> dict:
             for seed in (int(s) for s in args.seeds.split(",")):
                 if (algo, lib, seed) in done:
                     continue
-                res = runner[lib](ds, algo, seed, args)
+                try:
+                    res = runner[lib](ds, algo, seed, args)
+                except MapleError as err:  # e.g. a checkpoint of another run under --resume
+                    print(f"error: {err}", file=sys.stderr)
+                    raise SystemExit(2) from None
                 results.append(
                     {"algo": algo, "lib": lib, "seed": seed, **res, "updates": args.updates}
                 )
