@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from torchrl_maple.io import atomic_write_json
 from torchrl_maple.report import plot_curves
 
 
@@ -49,7 +50,7 @@ def without_local_paths(value):
 
 
 def group_scores(summaries: list[dict]) -> dict:
-    scores = [p["normalized_score"] for s in summaries for p in [s["curve"][-1]]]
+    scores = [s["curve"][-1]["normalized_score"] for s in summaries]
     last5 = [float(np.mean([p["normalized_score"] for p in s["curve"][-5:]])) for s in summaries]
     best = [float(s["best_normalized_score"]) for s in summaries]
     return {
@@ -81,11 +82,9 @@ def main(argv: list[str] | None = None) -> dict:
         result[label] = group_scores(runs)
         summaries += [{**s, "task": args.title, "algo": label, "status": "finished"} for s in runs]
         if args.ledger:
-            for p in paths:
+            for p, summary in zip(paths, runs):
                 dest = Path(args.ledger) / label / p.name / "summary.json"
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                summary = json.loads((p / "summary.json").read_text())
-                dest.write_text(json.dumps(without_local_paths(summary), indent=1) + "\n")
+                atomic_write_json(without_local_paths(summary), dest)
     with tempfile.TemporaryDirectory() as tmp:
         (png,) = plot_curves(summaries, Path(tmp))
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -24,6 +24,7 @@ d3rlpy's from its saved weights and optimiser states (``run_d3rlpy``).
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import logging
 import sys
@@ -38,7 +39,7 @@ from torchrl_maple import keys as K
 from torchrl_maple.data import read_d4rl
 from torchrl_maple.errors import MapleError
 from torchrl_maple.evaluation import evaluate, gym_env_factory
-from torchrl_maple.io import atomic_write_json, atomic_write_text
+from torchrl_maple.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 EVAL_SEED = 10_000
@@ -208,10 +209,11 @@ def run_d3rlpy(ds, algo: str, seed: int, args) -> dict:
     run_dir = Path(args.out) / f"d3rlpy_{algo}_{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     progress_file = run_dir / "progress.json"
+    config = _run_config(args, algo, seed, {})
     progress = {"epoch": 0, "curve": [], "cpu_seconds": 0.0, "weights": None}
     if args.resume and progress_file.is_file():
         progress = json.loads(progress_file.read_text())
-        if progress.get("config") != _run_config(args, algo, seed, {}):
+        if progress.get("config") != config:
             print(
                 f"error: {progress_file} was written by another run (dataset, seed, updates or"
                 " evaluation differ); resume with that run's arguments or use another --out",
@@ -256,24 +258,24 @@ def run_d3rlpy(ds, algo: str, seed: int, args) -> dict:
             env_id=args.env,
         )
         curve.append(((done + epoch) * args.eval_every, res["normalized_score"]))
-        _keep_d3rlpy_progress(model, run_dir, done + epoch, curve, cpu, args, algo, seed)
+        _keep_d3rlpy_progress(model, run_dir, done + epoch, curve, cpu, config)
         t0 = time.process_time()
     return {"curve": curve, "cpu_seconds": cpu}
 
 
-def _keep_d3rlpy_progress(model, run_dir: Path, epoch: int, curve, cpu, args, algo, seed) -> None:
+def _keep_d3rlpy_progress(model, run_dir: Path, epoch: int, curve, cpu, config: dict) -> None:
     """Weights first (a new file), then the progress naming them, then the older weights go:
     a kill at any point leaves a progress file whose weights exist and match its epoch."""
     weights = f"model_{epoch:04d}.pt"
-    tmp = run_dir / (weights + ".tmp")
-    model.save_model(str(tmp))
-    tmp.replace(run_dir / weights)
+    buffer = io.BytesIO()
+    model.impl.save_model(buffer)  # what ``model.save_model(fname)`` writes
+    atomic_write_bytes(buffer.getvalue(), run_dir / weights)
     progress = {
         "epoch": epoch,
         "curve": curve,
         "cpu_seconds": cpu,
         "weights": weights,
-        "config": _run_config(args, algo, seed, {}),
+        "config": config,
     }
     atomic_write_json(progress, run_dir / "progress.json")
     for old in run_dir.glob("model_*.pt"):
