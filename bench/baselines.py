@@ -12,7 +12,9 @@ Prints ONE JSON object: per algo and path, the process-time ms per update and it
   the steps it is not applied, detached) and TorchRL's ``DefaultOptimizationStepper``, which
   computes the global gradient norm and synchronises on it (``float``) every update;
 * ``lean``: what ``BaselineTrainer`` runs now -- ``GroupedLoss(lazy=True)`` computes a delayed
-  group only when it is applied, and ``LeanOptimizationStepper`` has no gradient norm.
+  group only when it is applied, and no gradient norm is taken; TD3+BC steps its critic, then
+  its actor against the updated critic (``SequentialOptimizationStepper``, the reference's order:
+  two backward passes and two Adam calls on the actor's steps).
 
 Without ``--dataset`` the batches come from a synthetic Hopper-sized buffer (200,000
 transitions, observation 11, action 3): the cost of an update does not depend on the values.
@@ -61,6 +63,27 @@ def _grad_norm(optimizer) -> float:
     return float(sum(p.grad.pow(2).sum() for p in params).sqrt())
 
 
+def _summed(losses) -> torch.Tensor:
+    return sum(v for k, v in losses.items() if k.startswith("loss"))
+
+
+def _timed_step(opt, split: dict, clock, compute, *args, grad_norm: bool = False) -> None:
+    """``compute(*args)`` gives the losses, their ``loss_*`` entries summed; backward; Adam.
+    Each phase's process time is added to ``split`` (a sequential update: once per group)."""
+    t0 = clock()
+    loss = _summed(compute(*args))
+    t1 = clock()
+    loss.backward()
+    t2 = clock()
+    if grad_norm:
+        _grad_norm(opt)
+    opt.step()
+    opt.zero_grad()
+    t3 = clock()
+    for phase, dt in zip(("forward", "backward", "optimizer"), (t1 - t0, t2 - t1, t3 - t2)):
+        split[phase] = split.get(phase, 0.0) + dt
+
+
 def bench_one(name: str, path: str, data: TensorDict, updates: int, warmup: int) -> dict:
     obs_dim, act_dim = data[K.OBSERVATION].shape[-1], data[K.ACTION].shape[-1]
     ref = path == "reference"
@@ -76,20 +99,18 @@ def bench_one(name: str, path: str, data: TensorDict, updates: int, warmup: int)
         batch = buffer.sample()
         t1 = clock()
         grouped.step = step
-        losses = grouped(batch)
-        t2 = clock()
-        sum(v for k, v in losses.items() if k.startswith("loss")).backward()
-        t3 = clock()
-        if path == "reference":
-            _grad_norm(opt)
-        opt.step()
-        opt.zero_grad()
+        split = {"sampling": t1 - t0}
+        if path == "lean" and b.step_order:  # SequentialOptimizationStepper's order
+            for group in (n for n in b.step_order if grouped.due(n)):
+                _timed_step(opt, split, clock, grouped.forward_group, group, batch)
+        else:
+            _timed_step(opt, split, clock, grouped, batch, grad_norm=path == "reference")
         t4 = clock()
         if b.target_updater is not None and step % b.target_every == 0:
             b.target_updater.step()
-        t5 = clock()
+        split["target"] = clock() - t4
         if timed:
-            for phase, dt in zip(PHASES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
+            for phase, dt in split.items():
                 spent[phase] += dt
     split = {k: round(1000 * v / updates, 3) for k, v in spent.items()}
     return {"ms_per_update": round(sum(split.values()), 3), **split}

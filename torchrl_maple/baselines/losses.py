@@ -195,6 +195,12 @@ class Baseline:
     group_methods: dict[str, str] = field(default_factory=dict)
     """Per group, the loss's method computing only that group's terms (TD3+BC: ``actor_loss``,
     ``qvalue_loss``), so that a group not due at a step is not computed at all."""
+    step_order: tuple[str, ...] = ()
+    """Groups stepped in turn within an update, each on its own loss, backward and optimiser
+    step, so that a later group reads the parameters an earlier one has just stepped (TD3+BC:
+    ``("qvalue", "actor")``, the actor's loss against the updated critic, as in Fujimoto & Gu's
+    ``TD3_BC.train``, CORL, d3rlpy and TorchRL's sota ``td3_bc``). Empty: one summed loss, one
+    step (the references of IQL and CQL evaluate all their terms before any step)."""
 
 
 def _params(td_params) -> list[torch.nn.Parameter]:
@@ -347,7 +353,16 @@ def _td3bc(obs_dim, action_dim, low, high, norm, hp) -> Baseline:
     }
     methods = {"actor": "actor_loss", "qvalue": "qvalue_loss"}
     updater = SoftUpdate(loss, tau=hp["tau"])
-    return Baseline("td3bc", loss, actor, groups, updater, every, group_methods=methods)
+    return Baseline(
+        "td3bc",
+        loss,
+        actor,
+        groups,
+        updater,
+        every,
+        group_methods=methods,
+        step_order=("qvalue", "actor"),
+    )
 
 
 def _bc(obs_dim, action_dim, low, high, norm, hp) -> Baseline:

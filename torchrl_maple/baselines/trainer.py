@@ -9,7 +9,8 @@ seeds), :class:`~torchrl_maple.trainers.LogMetrics` to a TorchRL logger and an a
 :class:`~torchrl_maple.trainers.Checkpointing` checkpoint (kind = the algo), from which a killed
 run resumes. One Adam holds a parameter group per :class:`OptimGroup` (its own lr); a group that
 is not due at a step (TD3+BC's delayed actor) contributes its terms detached, so its parameters
-get no gradient and Adam leaves them alone.
+get no gradient and Adam leaves them alone. A baseline whose reference steps its groups in turn
+(``Baseline.step_order``: TD3+BC, critic then actor) runs :class:`SequentialOptimizationStepper`.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from torchrl_maple.baselines.budget import maple_schedule
 from torchrl_maple.baselines.losses import Baseline
 from torchrl_maple.baselines.rewards import normalized_rewards, reward_scale
 from torchrl_maple.data import OfflineDataset, dataset_reference, make_transition_buffer
+from torchrl_maple.errors import ConfigError
 from torchrl_maple.evaluation import gym_env_factory
 from torchrl_maple.ranges import positive_int
 from torchrl_maple.trainers import Checkpointing, Evaluation, LogMetrics, OfflineTrainer
@@ -81,6 +83,10 @@ class GroupedLoss(LossModule):
     def _due(self, group) -> bool:
         return self.step % group.every == 0
 
+    def due(self, name: str) -> bool:
+        """Whether group ``name`` steps at the current update (``step % every == 0``)."""
+        return self._due(self.groups[name])
+
     def _inner_terms(self, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
         """The terms of the groups due now, or of all groups (one call of the loss)."""
         due = [n for n, g in self.groups.items() if self._due(g)]
@@ -91,6 +97,33 @@ class GroupedLoss(LossModule):
             value, metadata = getattr(self.inner, self.methods[name])(tensordict)
             out.update({self.groups[name].terms[0]: value}, **metadata)
         return out
+
+    def forward_group(self, name: str, tensordict: TensorDictBase) -> TensorDict:
+        """Group ``name``'s loss alone, through its method (``Baseline.group_methods``): the
+        ``loss_<name>`` to step on, with the group's scalar metadata; the values are kept
+        (detached) as the group's last ones."""
+        if name not in self.methods:
+            raise ConfigError(
+                "GroupedLoss.forward_group",
+                name,
+                "this group has no loss method of its own (Baseline.group_methods: "
+                f"{sorted(self.methods)})",
+                "name the group's method in Baseline.group_methods and build GroupedLoss with "
+                "lazy=True",
+            )
+        group = self.groups[name]
+        value, metadata = getattr(self.inner, self.methods[name])(tensordict)
+        out = {group.terms[0]: value, **metadata}
+        result = {f"loss_{name}": sum(out[t] for t in group.terms)}
+        for key, item in out.items():
+            if not key.startswith("loss") and item.numel() == 1:
+                result[key] = item.detach()
+        self._last.update((k, v.detach()) for k, v in result.items())
+        return TensorDict(result, [])
+
+    def last(self) -> TensorDict:
+        """The latest value of every entry, detached (what an update logs)."""
+        return TensorDict(dict(self._last), [])
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         out = self._inner_terms(tensordict)
@@ -122,6 +155,42 @@ class LeanOptimizationStepper(OptimizationStepper):
         trainer.optimizer.step()
         trainer.optimizer.zero_grad()
         return losses.detach()
+
+
+class SequentialOptimizationStepper(OptimizationStepper):
+    """One update as the reference runs it: the groups of ``order`` in turn, each due one on its
+    own loss (:meth:`GroupedLoss.forward_group`), backward, ``optimizer.step()`` and
+    ``zero_grad()``, so that a later group reads the parameters an earlier one has just stepped.
+
+    TD3+BC (``order = ("qvalue", "actor")``): the critic steps at every update, then on the
+    actor's steps the actor's loss is computed against the updated critic, as in Fujimoto &
+    Gu's ``TD3_BC.train``. One Adam holds every group: a step after a group's backward moves only
+    that group, as the others' gradients are ``None``. A group not yet computed when the first
+    update logs (the delayed actor at update 1) is evaluated once without a gradient, for the
+    record. Returns every entry's latest value, detached.
+    """
+
+    def __init__(self, grouped: GroupedLoss, order: tuple[str, ...]):
+        if sorted(order) != sorted(grouped.groups):
+            raise ConfigError(
+                "Baseline.step_order",
+                tuple(order),
+                f"must name each group once ({sorted(grouped.groups)})",
+                "list every group of the baseline exactly once, in the reference's order",
+            )
+        self.grouped, self.order = grouped, tuple(order)
+
+    def step(self, trainer, sub_batch: TensorDictBase) -> TensorDictBase:
+        grouped = self.grouped
+        for name in self.order:
+            if grouped.due(name):
+                grouped.forward_group(name, sub_batch)[f"loss_{name}"].backward()
+                trainer.optimizer.step()
+                trainer.optimizer.zero_grad()
+            elif f"loss_{name}" not in grouped.last().keys():
+                with torch.no_grad():
+                    grouped.forward_group(name, sub_batch)
+        return grouped.last()
 
 
 class BaselineTrainer(OfflineTrainer):
@@ -194,7 +263,11 @@ class BaselineTrainer(OfflineTrainer):
             progress=progress,
             name=baseline.name,
         )
-        self.optimization_stepper = LeanOptimizationStepper()
+        self.optimization_stepper = (
+            SequentialOptimizationStepper(self.grouped, baseline.step_order)
+            if baseline.step_order
+            else LeanOptimizationStepper()
+        )
         self.buffer, self.updates = buffer, 0
         total = config.updates
         cosine = [n in baseline.cosine_groups for n in baseline.groups]
