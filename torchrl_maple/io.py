@@ -55,7 +55,9 @@ _TMP = re.compile(r"^\.(?P<name>.+)\.tmp(?P<pid>\d+)$")
 log = logging.getLogger(__name__)
 
 
-def _replace_via_tmp(path: str | os.PathLike, write) -> Path:
+def atomic_write_with(path: str | os.PathLike, write) -> Path:
+    """``write(tmp)`` then ``os.replace(tmp, path)``: readers see the old file or the new, and a
+    failed write leaves no temporary behind (``write`` takes the temporary's path)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
@@ -104,10 +106,10 @@ def atomic_torch_save(obj, path: str | os.PathLike, *, checksum: bool = True) ->
     torch.save(obj, buffer)
     payload = buffer.getvalue()
     if not checksum:
-        return _replace_via_tmp(path, lambda tmp: Path(tmp).write_bytes(payload))
+        return atomic_write_with(path, lambda tmp: Path(tmp).write_bytes(payload))
     header = {"format": SEALED_FORMAT, "sha256": _sha256(payload), "nbytes": len(payload)}
     line = json.dumps(header, sort_keys=True).encode() + b"\n"
-    return _replace_via_tmp(path, lambda tmp: Path(tmp).write_bytes(MAGIC + line + payload))
+    return atomic_write_with(path, lambda tmp: Path(tmp).write_bytes(MAGIC + line + payload))
 
 
 def load_torch_file(
@@ -285,18 +287,18 @@ def check_output_file(out, key: str = "out", *, overwrite: bool = False) -> Path
 
 def atomic_write_bytes(data: bytes, path: str | os.PathLike) -> Path:
     """Write ``data`` to ``path``, atomically (a temporary file, then ``os.replace``)."""
-    return _replace_via_tmp(path, lambda tmp: Path(tmp).write_bytes(data))
+    return atomic_write_with(path, lambda tmp: Path(tmp).write_bytes(data))
 
 
 def atomic_write_text(text: str, path: str | os.PathLike) -> Path:
     """Write ``text`` to ``path``, atomically."""
-    return _replace_via_tmp(path, lambda tmp: Path(tmp).write_text(text))
+    return atomic_write_with(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def atomic_write_json(obj, path: str | os.PathLike, *, indent: int = 1) -> Path:
     """Write ``obj`` as strict JSON to ``path``, atomically (NaN/inf become ``null``)."""
     text = json.dumps(to_strict_json(obj), indent=indent, allow_nan=False) + "\n"
-    return _replace_via_tmp(path, lambda tmp: Path(tmp).write_text(text))
+    return atomic_write_with(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def convert_legacy_file(old: str | os.PathLike, new: str | os.PathLike, *, overwrite: bool = False):

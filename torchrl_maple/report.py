@@ -33,7 +33,6 @@ import io
 import json
 import logging
 import math
-import os
 import warnings
 from collections import defaultdict
 from pathlib import Path
@@ -42,6 +41,7 @@ import numpy as np
 
 from torchrl_maple.algorithms import sort_key
 from torchrl_maple.errors import MapleError, ResultsError, ResultsNotFoundError
+from torchrl_maple.io import atomic_write_with
 from torchrl_maple.ranges import positive_int
 from torchrl_maple.summaries import find_summaries, protocol_diffs, run_protocol
 
@@ -353,19 +353,8 @@ def aggregate_rows(summaries: list[dict], *, reps: int = 2000, seed: int = 0) ->
     return rows
 
 
-def _atomic(path: Path, write) -> Path:
-    """``write(tmp)`` then ``os.replace(tmp, path)``: readers see the old file or the new."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
-
-
 def _write_text(path: Path, text: str) -> Path:
-    return _atomic(path, lambda tmp: tmp.write_text(text))
+    return atomic_write_with(path, lambda tmp: tmp.write_text(text))
 
 
 def _write_csv(path: Path, columns, rows: list[dict]) -> None:
@@ -383,7 +372,7 @@ def _write_csv(path: Path, columns, rows: list[dict]) -> None:
 
 
 def _save_figure(fig, path: Path, **kwargs) -> Path:
-    return _atomic(path, lambda tmp: fig.savefig(tmp, format="png", **kwargs))
+    return atomic_write_with(path, lambda tmp: fig.savefig(tmp, format="png", **kwargs))
 
 
 def plot_curves(summaries: list[dict], out: Path) -> list[Path]:
