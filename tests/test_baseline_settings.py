@@ -1,6 +1,6 @@
 """The baselines as their references run them: per-task settings chosen by ``task=``, the
 references' actors (shapes and log-likelihoods against hand computations), the reward
-normalisation, and TD3+BC's lazy actor step (the same weights as the eager one)."""
+normalisation (TD3+BC's update: ``test_td3bc_update_order.py``)."""
 
 from __future__ import annotations
 
@@ -12,12 +12,12 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from tensordict import TensorDict
+from tiny_parts import random_transitions
 
 from torchrl_maple import keys as K
 from torchrl_maple.baselines import make_baseline
 from torchrl_maple.baselines.networks import make_cql_actor, make_iql_actor
 from torchrl_maple.baselines.rewards import reward_scale
-from torchrl_maple.baselines.trainer import GroupedLoss, LeanOptimizationStepper
 from torchrl_maple.errors import DatasetError
 
 CONFIG_DIR = str(Path(__file__).resolve().parents[1] / "recipes" / "config")
@@ -141,74 +141,6 @@ def test_reward_scale_is_1000_over_the_return_range():
         reward_scale(_episodes([(10.0, 4)]))
 
 
-def _td3bc_steps(lazy: bool, steps: int = 6):
-    torch.manual_seed(0)
-    b = make_baseline("td3bc", 3, 2, hparams={"hidden": [16]}, seed=0)
-    grouped = GroupedLoss(b, lazy=lazy)
-    opt = torch.optim.Adam([{"params": g.params, "lr": g.lr} for g in b.groups.values()])
-
-    class _T:  # the attributes the stepper reads from a trainer
-        optimizer = opt
-
-        @staticmethod
-        def compute_loss(batch):
-            return grouped(batch)
-
-    stepper, gen = LeanOptimizationStepper(), torch.Generator().manual_seed(3)
-    for step in range(1, steps + 1):
-        grouped.step = step
-        batch = TensorDict(
-            {
-                K.OBSERVATION: torch.randn(8, 3, generator=gen),
-                K.ACTION: torch.rand(8, 2, generator=gen) * 2 - 1,
-                "next": {
-                    "observation": torch.randn(8, 3, generator=gen),
-                    "reward": torch.randn(8, 1, generator=gen),
-                    "done": torch.zeros(8, 1, dtype=torch.bool),
-                    "terminated": torch.zeros(8, 1, dtype=torch.bool),
-                },
-            },
-            [8],
-        )
-        out = stepper.step(_T, batch)
-        assert set(out.keys()) >= {"loss_actor", "loss_qvalue"}
-        if step % 2 == 0:
-            b.target_updater.step()
-    return [p.detach().clone() for p in b.loss.parameters()]
-
-
-def test_lazy_td3bc_actor_step_gives_the_eager_weights():
-    lazy, eager = _td3bc_steps(True), _td3bc_steps(False)
-    assert len(lazy) == len(eager)
-    for a, b in zip(lazy, eager):
-        torch.testing.assert_close(a, b)
-
-
-def test_lazy_td3bc_skips_the_actor_loss_on_odd_steps(monkeypatch):
-    b = make_baseline("td3bc", 3, 2, hparams={"hidden": [16]}, seed=0)
-    grouped, calls = GroupedLoss(b), []
-    original = b.loss.actor_loss
-    monkeypatch.setattr(b.loss, "actor_loss", lambda td: calls.append(1) or original(td))
-    td = TensorDict(
-        {
-            K.OBSERVATION: torch.randn(4, 3),
-            K.ACTION: torch.zeros(4, 2),
-            "next": {
-                "observation": torch.randn(4, 3),
-                "reward": torch.zeros(4, 1),
-                "done": torch.zeros(4, 1, dtype=torch.bool),
-                "terminated": torch.zeros(4, 1, dtype=torch.bool),
-            },
-        },
-        [4],
-    )
-    for step in (1, 2, 3, 4, 5):
-        grouped.step = step
-        grouped(td.clone())
-    # step 1 computes everything once (no earlier value to repeat), then only even steps
-    assert len(calls) == 3
-
-
 def test_td3bc_q1_actor_loss_equals_torchrls():
     lean = make_baseline("td3bc", 3, 2, hparams={"hidden": [16]}, seed=0)
     full = make_baseline("td3bc", 3, 2, hparams={"hidden": [16]}, seed=0, lean=False)
@@ -230,20 +162,7 @@ def test_iql_shared_pass_equals_torchrls_loss(deterministic):
     lean = make_baseline("iql", 3, 2, hparams=hp, seed=0)
     full = make_baseline("iql", 3, 2, hparams=hp, seed=0, lean=False)
     assert type(lean.loss).__name__ == "IQLSharedLoss"
-    g = torch.Generator().manual_seed(0)
-    td = TensorDict(
-        {
-            K.OBSERVATION: torch.randn(8, 3, generator=g),
-            K.ACTION: torch.rand(8, 2, generator=g) * 1.8 - 0.9,
-            "next": {
-                "observation": torch.randn(8, 3, generator=g),
-                "reward": torch.randn(8, 1, generator=g),
-                "done": torch.zeros(8, 1, dtype=torch.bool),
-                "terminated": torch.zeros(8, 1, dtype=torch.bool),
-            },
-        },
-        [8],
-    )
+    td = random_transitions(8, 3, 2, torch.Generator().manual_seed(0), max_action=0.9)
     out_l, out_f = lean.loss(td.clone()), full.loss(td.clone())
     for key in ("loss_actor", "loss_qvalue", "loss_value", "entropy"):
         torch.testing.assert_close(out_l[key], out_f[key])

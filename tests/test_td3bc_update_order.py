@@ -1,13 +1,14 @@
 """TD3+BC's update in the reference's order (Fujimoto & Gu's ``TD3_BC.train``): the critic steps,
-then, on the actor's steps, the actor's loss is computed against the critic just stepped."""
+then, on the actor's steps, the actor's loss is computed against the critic just stepped; and
+the one-step path's lazy actor (computed only when applied: the same weights as the eager one)."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 from tensordict import TensorDict
+from tiny_parts import random_transitions
 
-from torchrl_maple import keys as K
 from torchrl_maple.baselines import make_baseline
 from torchrl_maple.baselines.trainer import (
     GroupedLoss,
@@ -21,31 +22,16 @@ STEPS = 6
 
 def _batches(steps: int = STEPS) -> list[TensorDict]:
     gen = torch.Generator().manual_seed(3)
-    return [
-        TensorDict(
-            {
-                K.OBSERVATION: torch.randn(8, 3, generator=gen),
-                K.ACTION: torch.rand(8, 2, generator=gen) * 2 - 1,
-                "next": {
-                    "observation": torch.randn(8, 3, generator=gen),
-                    "reward": torch.randn(8, 1, generator=gen),
-                    "done": torch.zeros(8, 1, dtype=torch.bool),
-                    "terminated": torch.zeros(8, 1, dtype=torch.bool),
-                },
-            },
-            [8],
-        )
-        for _ in range(steps)
-    ]
+    return [random_transitions(8, 3, 2, gen) for _ in range(steps)]
 
 
 def _baseline():
     return make_baseline("td3bc", 3, 2, hparams={"hidden": [16]}, seed=0)
 
 
-def _ours(sequential: bool) -> tuple[list[torch.Tensor], list[TensorDict]]:
+def _ours(sequential: bool, lazy: bool = True) -> tuple[list[torch.Tensor], list[TensorDict]]:
     b = _baseline()
-    grouped = GroupedLoss(b)
+    grouped = GroupedLoss(b, lazy=lazy)
     opt = torch.optim.Adam([{"params": g.params, "lr": g.lr} for g in b.groups.values()])
 
     class _T:  # the attributes the steppers read from a trainer
@@ -119,6 +105,32 @@ def test_sequential_step_logs_both_losses_at_every_update():
     # the actor's loss changes only on its own steps (2, 4, 6)
     actor = [float(out["loss_actor"]) for out in logged]
     assert actor[2] == actor[1] and actor[4] == actor[3]
+
+
+def test_lazy_one_step_update_gives_the_eager_weights():
+    lazy, _ = _ours(sequential=False, lazy=True)
+    eager, _ = _ours(sequential=False, lazy=False)
+    assert len(lazy) == len(eager)
+    for a, b in zip(lazy, eager):
+        torch.testing.assert_close(a, b)
+
+
+@pytest.mark.parametrize("sequential", [False, True])
+def test_the_actor_loss_is_computed_on_its_steps_only(monkeypatch, sequential):
+    b = _baseline()
+    grouped, calls = GroupedLoss(b), []
+    original = b.loss.actor_loss
+    monkeypatch.setattr(b.loss, "actor_loss", lambda td: calls.append(1) or original(td))
+    opt = torch.optim.Adam([{"params": g.params, "lr": g.lr} for g in b.groups.values()])
+    stepper = SequentialOptimizationStepper(grouped, b.step_order) if sequential else None
+    for step, batch in enumerate(_batches(5), 1):
+        grouped.step = step
+        if sequential:
+            stepper.step(type("T", (), {"optimizer": opt}), batch)
+        else:
+            grouped(batch)
+    # update 1 computes it once for the record (no earlier value to repeat), then updates 2, 4
+    assert len(calls) == 3
 
 
 @pytest.mark.parametrize("order", [("qvalue",), ("qvalue", "actor", "actor"), ("qvalue", "x")])

@@ -1,7 +1,12 @@
-"""The tiny Pendulum MAPLE/MOPO parts that the trainer, deployment and reliability tests share."""
+"""The tiny Pendulum MAPLE/MOPO parts that the trainer, deployment and reliability tests share,
+and a batch of random transitions for the baselines' loss tests."""
 
 from __future__ import annotations
 
+import torch
+from tensordict import TensorDict
+
+from torchrl_maple import keys as K
 from torchrl_maple.envs import make_model_env
 from torchrl_maple.objectives import make_maple_loss
 
@@ -29,3 +34,20 @@ def tiny_loss_and_env(dataset, model, *, context: bool = True, penalty_coef: flo
         penalty_coef=penalty_coef,
     )
     return loss, env
+
+
+def random_transitions(n: int, obs_dim: int, act_dim: int, generator, max_action: float = 1.0):
+    """``n`` random transitions (actions uniform in ``[-max_action, max_action]``, nothing done)."""
+    return TensorDict(
+        {
+            K.OBSERVATION: torch.randn(n, obs_dim, generator=generator),
+            K.ACTION: (torch.rand(n, act_dim, generator=generator) * 2 - 1) * max_action,
+            "next": {
+                "observation": torch.randn(n, obs_dim, generator=generator),
+                "reward": torch.randn(n, 1, generator=generator),
+                "done": torch.zeros(n, 1, dtype=torch.bool),
+                "terminated": torch.zeros(n, 1, dtype=torch.bool),
+            },
+        },
+        [n],
+    )
