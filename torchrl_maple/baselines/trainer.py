@@ -121,6 +121,10 @@ class GroupedLoss(LossModule):
         self._last.update((k, v.detach()) for k, v in result.items())
         return TensorDict(result, [])
 
+    def computed(self, name: str) -> bool:
+        """Whether group ``name``'s loss has a value yet (computed at least once)."""
+        return f"loss_{name}" in self._last
+
     def last(self) -> TensorDict:
         """The latest value of every entry, detached (what an update logs)."""
         return TensorDict(dict(self._last), [])
@@ -187,7 +191,7 @@ class SequentialOptimizationStepper(OptimizationStepper):
                 grouped.forward_group(name, sub_batch)[f"loss_{name}"].backward()
                 trainer.optimizer.step()
                 trainer.optimizer.zero_grad()
-            elif f"loss_{name}" not in grouped.last().keys():
+            elif not grouped.computed(name):
                 with torch.no_grad():
                     grouped.forward_group(name, sub_batch)
         return grouped.last()
