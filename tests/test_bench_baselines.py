@@ -2,6 +2,7 @@
 sequential TD3+BC update as for the one-step ones; bad arguments exit 2."""
 
 import importlib.util
+import logging
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,15 @@ ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location("bench_baselines", ROOT / "bench" / "baselines.py")
 bench = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(bench)
+
+
+@pytest.fixture(autouse=True)
+def _torchrl_log_level():
+    """The bench's ``main`` quiets torchrl's logger for its one-JSON stdout; give it back."""
+    logger = logging.getLogger("torchrl")
+    level = logger.level
+    yield
+    logger.setLevel(level)
 
 
 def test_phases_add_up_for_each_path(capsys):
