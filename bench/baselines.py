@@ -34,7 +34,7 @@ from tensordict import TensorDict
 
 from torchrl_maple import keys as K
 from torchrl_maple.baselines import make_baseline
-from torchrl_maple.baselines.trainer import BATCH_KEYS, GroupedLoss
+from torchrl_maple.baselines.trainer import BATCH_KEYS, GroupedLoss, summed_losses
 from torchrl_maple.data import make_transition_buffer
 
 PHASES = ("sampling", "forward", "backward", "optimizer", "target")
@@ -63,15 +63,11 @@ def _grad_norm(optimizer) -> float:
     return float(sum(p.grad.pow(2).sum() for p in params).sqrt())
 
 
-def _summed(losses) -> torch.Tensor:
-    return sum(v for k, v in losses.items() if k.startswith("loss"))
-
-
 def _timed_step(opt, split: dict, clock, compute, *args, grad_norm: bool = False) -> None:
     """``compute(*args)`` gives the losses, their ``loss_*`` entries summed; backward; Adam.
     Each phase's process time is added to ``split`` (a sequential update: once per group)."""
     t0 = clock()
-    loss = _summed(compute(*args))
+    loss = summed_losses(compute(*args))
     t1 = clock()
     loss.backward()
     t2 = clock()

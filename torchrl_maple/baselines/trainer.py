@@ -94,9 +94,20 @@ class GroupedLoss(LossModule):
             return dict(self.inner(tensordict).items())
         out = {}
         for name in due:
-            value, metadata = getattr(self.inner, self.methods[name])(tensordict)
-            out.update({self.groups[name].terms[0]: value}, **metadata)
+            out.update(self._method_terms(name, tensordict))
         return out
+
+    def _method_terms(self, name: str, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
+        """Group ``name``'s term and metadata from its own method (``Baseline.group_methods``)."""
+        value, metadata = getattr(self.inner, self.methods[name])(tensordict)
+        return {self.groups[name].terms[0]: value, **metadata}
+
+    @staticmethod
+    def _scalars(out: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The scalar entries that are not loss terms, detached (kept for logging)."""
+        return {
+            k: v.detach() for k, v in out.items() if not k.startswith("loss") and v.numel() == 1
+        }
 
     def forward_group(self, name: str, tensordict: TensorDictBase) -> TensorDict:
         """Group ``name``'s loss alone, through its method (``Baseline.group_methods``): the
@@ -111,13 +122,9 @@ class GroupedLoss(LossModule):
                 "name the group's method in Baseline.group_methods and build GroupedLoss with "
                 "lazy=True",
             )
-        group = self.groups[name]
-        value, metadata = getattr(self.inner, self.methods[name])(tensordict)
-        out = {group.terms[0]: value, **metadata}
-        result = {f"loss_{name}": sum(out[t] for t in group.terms)}
-        for key, item in out.items():
-            if not key.startswith("loss") and item.numel() == 1:
-                result[key] = item.detach()
+        out = self._method_terms(name, tensordict)
+        loss = sum(out[t] for t in self.groups[name].terms)
+        result = {f"loss_{name}": loss, **self._scalars(out)}
         self._last.update((k, v.detach()) for k, v in result.items())
         return TensorDict(result, [])
 
@@ -138,13 +145,16 @@ class GroupedLoss(LossModule):
                 continue
             value = sum(out[t] for t in group.terms)
             result[f"loss_{name}"] = value if self._due(group) else value.detach()
-        for key, value in out.items():
-            if not key.startswith("loss") and value.numel() == 1:
-                result[key] = value.detach()
+        result.update(self._scalars(out))
         if self.methods:
             self._last.update((k, v.detach()) for k, v in result.items())
             result = {**self._last, **result}
         return TensorDict(result, [])
+
+
+def summed_losses(losses) -> torch.Tensor:
+    """The sum of the ``loss_*`` entries of ``losses`` (what one optimiser step descends)."""
+    return sum(v for k, v in losses.items() if k.startswith("loss"))
 
 
 class LeanOptimizationStepper(OptimizationStepper):
@@ -155,7 +165,7 @@ class LeanOptimizationStepper(OptimizationStepper):
 
     def step(self, trainer, sub_batch: TensorDictBase) -> TensorDictBase:
         losses = trainer.compute_loss(sub_batch)
-        sum(v for k, v in losses.items() if k.startswith("loss")).backward()
+        summed_losses(losses).backward()
         trainer.optimizer.step()
         trainer.optimizer.zero_grad()
         return losses.detach()
