@@ -218,6 +218,20 @@ def test_td3bc_steps_its_actor_and_targets_every_second_update(pendulum_medium):
     assert moved == [False, True, False] and trainer.updates == 3
 
 
+def test_td3bc_nan_stops_training_like_the_one_step_baselines(pendulum_medium):
+    """The sequential update computes its losses outside ``compute_loss``; the trainer's
+    NaN/inf check still sees them."""
+    from torchrl_maple.errors import NonFiniteError
+
+    cfg = OfflineConfig(updates=6, batch_size=16, eval_every=6, eval_episodes=1, eval_max_steps=5)
+    b = make_baseline("td3bc", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["td3bc"])
+    for group in b.groups.values():
+        group.lr = 1e30  # the first critic step throws the weights to inf
+    trainer = BaselineTrainer(pendulum_medium, b, cfg, ENV, progress=False)
+    with pytest.raises(NonFiniteError, match=r"loss_\w+ became NaN or inf at update \d+"):
+        trainer.train()
+
+
 def test_iql_actor_lr_follows_a_cosine_over_the_run(pendulum_medium):
     cfg = OfflineConfig(updates=4, batch_size=16, eval_every=4, eval_episodes=1, eval_max_steps=5)
     b = make_baseline("iql", 4, 1, action_bounds=(-3.0, 3.0), hparams=SMALL["iql"])

@@ -36,6 +36,7 @@ def _ours(sequential: bool, lazy: bool = True) -> tuple[list[torch.Tensor], list
 
     class _T:  # the attributes the steppers read from a trainer
         optimizer = opt
+        record_finite = staticmethod(lambda losses: None)
 
         @staticmethod
         def compute_loss(batch):
@@ -126,7 +127,8 @@ def test_the_actor_loss_is_computed_on_its_steps_only(monkeypatch, sequential):
     for step, batch in enumerate(_batches(5), 1):
         grouped.step = step
         if sequential:
-            stepper.step(type("T", (), {"optimizer": opt}), batch)
+            trainer = type("T", (), {"optimizer": opt, "record_finite": lambda self, losses: None})
+            stepper.step(trainer(), batch)
         else:
             grouped(batch)
     # update 1 computes it once for the record (no earlier value to repeat), then updates 2, 4

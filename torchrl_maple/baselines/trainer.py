@@ -181,7 +181,8 @@ class SequentialOptimizationStepper(OptimizationStepper):
     Gu's ``TD3_BC.train``. One Adam holds every group: a step after a group's backward moves only
     that group, as the others' gradients are ``None``. A group not yet computed when the first
     update logs (the delayed actor at update 1) is evaluated once without a gradient, for the
-    record. Returns every entry's latest value, detached.
+    record. Returns every entry's latest value, detached, after handing them to the trainer's
+    ``record_finite`` (a NaN or inf loss stops training, as with the one-step update).
     """
 
     def __init__(self, grouped: GroupedLoss, order: tuple[str, ...]):
@@ -204,7 +205,9 @@ class SequentialOptimizationStepper(OptimizationStepper):
             elif not grouped.computed(name):
                 with torch.no_grad():
                     grouped.forward_group(name, sub_batch)
-        return grouped.last()
+        losses = grouped.last()
+        trainer.record_finite(losses)  # the trainer's NaN/inf check, as compute_loss does
+        return losses
 
 
 class BaselineTrainer(OfflineTrainer):

@@ -178,10 +178,16 @@ class OfflineTrainer(Trainer):
         losses = super().compute_loss(batch, method)
         if method is not None or not isinstance(losses, TensorDictBase):
             return losses
+        self.record_finite(losses)
+        return losses
+
+    def record_finite(self, losses: TensorDictBase) -> None:
+        """Record whether each ``loss_*`` of one update is finite (no sync; checked after the
+        epoch's steps). A stepper that computes its losses without :meth:`compute_loss` (the
+        baselines' ``SequentialOptimizationStepper``) calls it with the update's losses."""
         names = [k for k in losses.keys() if isinstance(k, str) and k.startswith("loss")]
         self._loss_names = names
         self._finite.append(torch.stack([losses[k].detach().isfinite().all() for k in names]))
-        return losses
 
     def _check_finite(self) -> None:
         """After the epoch's steps (one sync), before any evaluation or checkpoint: a NaN/inf
