@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrl_maple.io import atomic_write_json
+from torchrl_maple.io import atomic_write_json, atomic_write_with
 from torchrl_maple.report import plot_curves
 
 
@@ -87,8 +87,7 @@ def main(argv: list[str] | None = None) -> dict:
                 atomic_write_json(without_local_paths(summary), dest)
     with tempfile.TemporaryDirectory() as tmp:
         (png,) = plot_curves(summaries, Path(tmp))
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(png, args.out)
+        atomic_write_with(args.out, lambda dest: shutil.copyfile(png, dest))
     print(json.dumps(result, indent=1))
     return result
 
