@@ -21,6 +21,8 @@ FIELDS = {
     "gravity": ["opt.gravity"],
     "mass": ["body_mass", "body_inertia"],
     "friction": ["geom_friction"],
+    "gear": ["actuator_gear"],
+    "damping": ["dof_damping"],
 }
 OTHERS = [
     "opt.gravity",
@@ -50,7 +52,10 @@ def _model(env_id: str, perturb=None):
 
 
 @pytest.mark.parametrize("env_id", ["Hopper-v5", "HalfCheetah-v5", "Walker2d-v5"])
-@pytest.mark.parametrize("name,factor", [("gravity", 0.5), ("mass", 1.5), ("friction", 0.5)])
+@pytest.mark.parametrize(
+    "name,factor",
+    [("gravity", 0.5), ("mass", 1.5), ("friction", 0.5), ("gear", 0.5), ("damping", 2.0)],
+)
 def test_exactly_the_named_fields_scale(env_id, name, factor):
     base_env, base = _model(env_id)
     env, model = _model(env_id, f"{name}:{factor}")
@@ -110,6 +115,34 @@ def test_mass_scales_the_inertia_matrix():
     base_env.close()
 
 
+def _forces(model, qvel: float, ctrl: float) -> tuple[np.ndarray, np.ndarray]:
+    """Reacher's joint forces at rest pose: the motors' ``gear * ctrl`` and the joints'
+    passive ``-damping * qvel`` (Reacher has no springs)."""
+    data = mujoco.MjData(model)
+    data.qvel[:2] = qvel
+    data.ctrl[:] = ctrl
+    mujoco.mj_forward(model, data)
+    return data.qfrc_actuator[:2].copy(), data.qfrc_passive[:2].copy()
+
+
+@pytest.mark.parametrize("factor", [0.5, 3.0])
+def test_gear_and_damping_scale_the_joint_forces(factor):
+    """By hand: Reacher's motors have gear 200 and its joints damping 1, so a control of 0.3
+    gives 60 N m, and a joint speed of 2 rad/s a passive -2 N m; the kinds scale exactly these."""
+    base_env, base = _model("Reacher-v5")
+    actuator, passive = _forces(base, 2.0, 0.3)
+    np.testing.assert_allclose(actuator, [60.0, 60.0], rtol=1e-9)
+    np.testing.assert_allclose(passive, [-2.0, -2.0], rtol=1e-9)
+    gear_env, geared = _model("Reacher-v5", f"gear:{factor}")
+    damp_env, damped = _model("Reacher-v5", f"damping:{factor}")
+    np.testing.assert_allclose(_forces(geared, 2.0, 0.3)[0], factor * actuator, rtol=1e-9)
+    np.testing.assert_allclose(_forces(geared, 2.0, 0.3)[1], passive, rtol=1e-9)
+    np.testing.assert_allclose(_forces(damped, 2.0, 0.3)[1], factor * passive, rtol=1e-9)
+    np.testing.assert_allclose(_forces(damped, 2.0, 0.3)[0], actuator, rtol=1e-9)
+    for env in (base_env, gear_env, damp_env):
+        env.close()
+
+
 def _rollout_obs(env, steps: int = 60) -> np.ndarray:
     obs, _ = env.reset(seed=0)
     out = [obs]
@@ -119,7 +152,9 @@ def _rollout_obs(env, steps: int = 60) -> np.ndarray:
     return np.stack(out)
 
 
-@pytest.mark.parametrize("spec", ["mass:1.5", "friction:0.5", "gravity:0.5"])
+@pytest.mark.parametrize(
+    "spec", ["mass:1.5", "friction:0.5", "gravity:0.5", "gear:0.5", "damping:2"]
+)
 def test_perturbation_changes_the_physics(spec):
     base = _rollout_obs(make_perturbed_env("Hopper-v5"))
     changed = _rollout_obs(make_perturbed_env("Hopper-v5", spec))

@@ -10,7 +10,10 @@ Walker2d, the gravity of HalfCheetah, the friction of Hopper. Here a *perturbati
   scaled by ``F`` together (the same shapes made of a denser material); MuJoCo's derived
   constants (subtree masses, inverse weights) are recomputed with ``mj_setConst``;
 * ``friction:F`` -- every ``model.geom_friction`` (sliding, torsional, rolling) scaled by ``F``;
-  MuJoCo combines two geoms' friction with a max, so every contact's friction scales by ``F``.
+  MuJoCo combines two geoms' friction with a max, so every contact's friction scales by ``F``;
+* ``gear:F`` -- every ``model.actuator_gear`` scaled by ``F``: the motors' strength (the same
+  control gives ``F`` times the force or torque);
+* ``damping:F`` -- every ``model.dof_damping`` (the joints' viscous damping) scaled by ``F``.
 
 Classic control's Pendulum-v1 has no MuJoCo model: there ``gravity:F`` scales its ``g`` and
 ``mass:F`` its ``m`` (:data:`CLASSIC_FIELDS`).
@@ -37,6 +40,8 @@ PERTURB_FIELDS: dict[str, tuple[str, ...]] = {
     "gravity": ("opt.gravity",),
     "mass": ("body_mass", "body_inertia"),
     "friction": ("geom_friction",),
+    "gear": ("actuator_gear",),
+    "damping": ("dof_damping",),
 }
 """perturbation name -> the MuJoCo model fields it scales."""
 
@@ -181,6 +186,10 @@ def apply_perturbation(model, spec, data=None) -> dict[str, float]:
         mujoco.mj_setConst(model, data)
     if "friction" in terms:
         model.geom_friction[:] = model.geom_friction * terms["friction"]
+    if "gear" in terms:
+        model.actuator_gear[:] = model.actuator_gear * terms["gear"]
+    if "damping" in terms:
+        model.dof_damping[:] = model.dof_damping * terms["damping"]
     return terms
 
 
