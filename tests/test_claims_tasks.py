@@ -1,4 +1,4 @@
-"""The CPU-scale claims suite's tasks: InvertedDoublePendulum-v5 and Pendulum-v1.
+"""The CPU-scale claims suite's tasks: InvertedDoublePendulum-v5, Pendulum-v1 and Reacher-v5.
 
 Their termination rules against the real env's ``terminated`` flag, their changed worlds (each
 changes a step from the same state and is registered with its exact factor), their reference
@@ -7,6 +7,8 @@ returns and snapshots, and their task configs.
 
 from __future__ import annotations
 
+import functools
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -14,9 +16,13 @@ import torch
 
 from torchrl_maple.data.scores import normalized_score, reference_scores
 from torchrl_maple.envs import get_termination, make_perturbed_env, register_perturbed_env
-from torchrl_maple.envs.perturb import CLAIMS_CPU_WORLDS, PerturbationError
+from torchrl_maple.envs.perturb import CLAIMS_CPU_WORLDS, PERTURB_FIELDS, PerturbationError
 
 TASKS = ("InvertedDoublePendulum-v5", "Pendulum-v1")
+"""The tasks with changed worlds."""
+MEASURED = (*TASKS, "Reacher-v5")
+"""Every task with shipped snapshots and reference returns (Reacher failed the worlds gate)."""
+NO_TERMINAL = ("Pendulum-v1", "Reacher-v5")
 QUALITIES = ("medium", "medium-replay")
 
 
@@ -38,13 +44,13 @@ def _random_rollouts(env_id: str, episodes: int, max_steps: int = 200):
     return as_tensor(obs), as_tensor(act), as_tensor(nxt), np.asarray(term)
 
 
-@pytest.mark.parametrize("env_id", TASKS)
+@pytest.mark.parametrize("env_id", MEASURED)
 def test_termination_rule_matches_the_env(env_id):
     obs, act, nxt, terminated = _random_rollouts(env_id, episodes=40, max_steps=60)
     predicted = get_termination(env_id)(obs, act, nxt)
     assert predicted.shape == (len(terminated), 1) and predicted.dtype == torch.bool
     np.testing.assert_array_equal(predicted.squeeze(-1).numpy(), terminated)
-    if env_id == "Pendulum-v1":
+    if env_id in NO_TERMINAL:
         assert not terminated.any()  # no terminal state: the rule must never fire on real data
     else:
         assert terminated.sum() == 40  # every random episode falls within 60 steps
@@ -61,6 +67,17 @@ def test_double_pendulum_rule_is_the_tip_height():
     nxt = torch.tensor([upright, bent, nan, far], dtype=torch.float32)
     done = rule(nxt, torch.zeros(4, 1), nxt).squeeze(-1).tolist()
     assert done == [False, True, True, True]
+
+
+def test_reacher_rule_lets_a_fast_arm_live():
+    """Hand computation: a motor held at full control spins Reacher's arm to ~126 rad/s within
+    an episode, a real state that a ``|s'| < 100`` bound would end; 1000 or NaN is done."""
+    rule = get_termination("reacher")
+    state = [1.0, 1.0, 0.0, 0.0, 0.1, -0.1, 0.0, 0.0, 0.05, 0.05]
+    fast, far, nan = list(state), list(state), list(state)
+    fast[6], far[6], nan[7] = 126.0, 1000.0, float("nan")
+    nxt = torch.tensor([state, fast, far, nan], dtype=torch.float32)
+    assert rule(nxt, torch.zeros(4, 2), nxt).squeeze(-1).tolist() == [False, False, True, True]
 
 
 def _state(env) -> tuple:
@@ -116,8 +133,11 @@ def test_changed_worlds_are_registered_with_their_exact_factor(env_id):
         assert gym.spec(gym_id).kwargs["perturb"] == {field: float(factor)}
         assert gym.spec(gym_id).max_episode_steps == gym.spec(env_id).max_episode_steps
         env, base = gym.make(gym_id), gym.make(env_id)
-        if field == "gravity" and env_id.startswith("Inverted"):
-            got, want = env.unwrapped.model.opt.gravity[2], base.unwrapped.model.opt.gravity[2]
+        if hasattr(base.unwrapped, "model"):
+            path = PERTURB_FIELDS[field][0].split(".")
+            got, want = (functools.reduce(getattr, path, e.unwrapped.model) for e in (env, base))
+            i = np.abs(np.asarray(want)).argmax()  # a field's non-zero entry (gravity's z)
+            got, want = np.asarray(got).ravel()[i], np.asarray(want).ravel()[i]
         else:
             attr = {"gravity": "g", "mass": "m"}[field]
             got, want = getattr(env.unwrapped, attr), getattr(base.unwrapped, attr)
@@ -130,7 +150,7 @@ def test_pendulum_refuses_a_field_it_does_not_have():
         make_perturbed_env("Pendulum-v1", "friction:0.5")
 
 
-@pytest.mark.parametrize("env_id", TASKS)
+@pytest.mark.parametrize("env_id", MEASURED)
 def test_reference_returns_normalize_random_to_0_and_expert_to_100(env_id):
     random_return, expert_return = reference_scores(env_id)
     assert expert_return > random_return
@@ -138,7 +158,7 @@ def test_reference_returns_normalize_random_to_0_and_expert_to_100(env_id):
     assert normalized_score(expert_return, env_id) == pytest.approx(100.0)
 
 
-@pytest.mark.parametrize("env_id", TASKS)
+@pytest.mark.parametrize("env_id", MEASURED)
 def test_snapshots_are_shipped_and_medium_is_the_first_past_half_way(env_id):
     """The medium target is half-way between the random and the best return (normalized 50);
     ``medium`` is the first snapshot whose evaluation reached it, the replay ones come before."""

@@ -16,6 +16,7 @@ REFERENCE_SCORES: dict[str, tuple[float, float]] = {
     "walker2d": (1.629008, 4592.3),
     "pendulum": (-1207.56, -184.55),
     "inverteddoublependulum": (49.09, 9355.03),
+    "reacher": (-43.29, -5.38),
 }
 """family -> (random return, expert return), D4RL's ``REF_MIN_SCORE`` / ``REF_MAX_SCORE``.
 
@@ -31,6 +32,7 @@ CANONICAL_GYM_IDS: dict[str, str] = {
     "ant": "Ant-v5",
     "pendulum": "Pendulum-v1",
     "inverteddoublependulum": "InvertedDoublePendulum-v5",
+    "reacher": "Reacher-v5",
 }
 """family -> the gymnasium env that stands for it here."""
 
