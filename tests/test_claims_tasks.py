@@ -20,9 +20,10 @@ from torchrl_maple.envs.perturb import CLAIMS_CPU_WORLDS, PERTURB_FIELDS, Pertur
 
 TASKS = ("InvertedDoublePendulum-v5", "Pendulum-v1")
 """The tasks with changed worlds."""
-MEASURED = (*TASKS, "Reacher-v5")
-"""Every task with shipped snapshots and reference returns (Reacher failed the worlds gate)."""
-NO_TERMINAL = ("Pendulum-v1", "Reacher-v5")
+MEASURED = (*TASKS, "Reacher-v5", "Pusher-v5")
+"""Every task with shipped snapshots and reference returns (Reacher and Pusher failed the
+suite's worlds gate, so they have no changed worlds)."""
+NO_TERMINAL = ("Pendulum-v1", "Reacher-v5", "Pusher-v5")
 QUALITIES = ("medium", "medium-replay")
 
 

@@ -143,6 +143,21 @@ def test_gear_and_damping_scale_the_joint_forces(factor):
         env.close()
 
 
+@pytest.mark.parametrize("factor", [0.5, 4.0])
+def test_gear_scales_the_mountain_cars_engine(factor):
+    """By hand (gymnasium's Continuous_MountainCar): ``v' = v + a * power - 0.0025 cos(3 x)``
+    with power 0.0015; gear:F makes the engine's part F times larger."""
+    env = make_perturbed_env("MountainCarContinuous-v0", f"gear:{factor}")
+    env.reset(seed=0)
+    env.unwrapped.state = np.array([-0.5, 0.0])
+    (x, v), *_ = env.step(np.array([0.8], dtype=np.float32))
+    assert v == pytest.approx(0.8 * 0.0015 * factor - 0.0025 * np.cos(3 * -0.5), rel=1e-6)
+    assert x == pytest.approx(-0.5 + v, rel=1e-6)
+    env.close()
+    with pytest.raises(PerturbationError, match="'gear'.*Pendulum-v1"):
+        make_perturbed_env("Pendulum-v1", "gear:0.5")
+
+
 def _rollout_obs(env, steps: int = 60) -> np.ndarray:
     obs, _ = env.reset(seed=0)
     out = [obs]

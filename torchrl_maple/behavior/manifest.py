@@ -32,6 +32,7 @@ MEDIUM_TARGETS = {
     "Pendulum-v1": -680.0,
     "InvertedDoublePendulum-v5": 4700.0,
     "Reacher-v5": -23.25,
+    "Pusher-v5": -91.53,
 }
 """About D4RL's medium-v2 returns (halfcheetah, hopper, walker2d): the default medium targets.
 The claims suite's tasks (no D4RL data): half-way between the uniform-random policy's and the

@@ -17,6 +17,7 @@ REFERENCE_SCORES: dict[str, tuple[float, float]] = {
     "pendulum": (-1207.56, -184.55),
     "inverteddoublependulum": (49.09, 9355.03),
     "reacher": (-43.29, -5.38),
+    "pusher": (-149.22, -38.52),
 }
 """family -> (random return, expert return), D4RL's ``REF_MIN_SCORE`` / ``REF_MAX_SCORE``.
 
@@ -33,6 +34,7 @@ CANONICAL_GYM_IDS: dict[str, str] = {
     "pendulum": "Pendulum-v1",
     "inverteddoublependulum": "InvertedDoublePendulum-v5",
     "reacher": "Reacher-v5",
+    "pusher": "Pusher-v5",
 }
 """family -> the gymnasium env that stands for it here."""
 

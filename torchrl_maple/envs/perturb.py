@@ -15,8 +15,8 @@ Walker2d, the gravity of HalfCheetah, the friction of Hopper. Here a *perturbati
   control gives ``F`` times the force or torque);
 * ``damping:F`` -- every ``model.dof_damping`` (the joints' viscous damping) scaled by ``F``.
 
-Classic control's Pendulum-v1 has no MuJoCo model: there ``gravity:F`` scales its ``g`` and
-``mass:F`` its ``m`` (:data:`CLASSIC_FIELDS`).
+Classic control has no MuJoCo model: there ``gravity:F`` scales Pendulum-v1's ``g``, ``mass:F``
+its ``m``, and ``gear:F`` MountainCarContinuous-v0's ``power`` (:data:`CLASSIC_FIELDS`).
 
 Specs compose: ``"gravity:0.5,friction:1.5"``, ``["gravity:0.5", "friction:1.5"]`` or
 ``{"gravity": 0.5}``. The same spec gives a gymnasium env (:func:`make_perturbed_env`), a
@@ -45,8 +45,10 @@ PERTURB_FIELDS: dict[str, tuple[str, ...]] = {
 }
 """perturbation name -> the MuJoCo model fields it scales."""
 
-CLASSIC_FIELDS: dict[str, str] = {"gravity": "g", "mass": "m"}
-"""perturbation name -> the attribute it scales in a classic-control env (Pendulum-v1)."""
+CLASSIC_FIELDS: dict[str, str] = {"gravity": "g", "mass": "m", "gear": "power"}
+"""perturbation name -> the attribute it scales in a classic-control env: Pendulum-v1's ``g``
+and ``m``, MountainCarContinuous-v0's ``power`` (the engine's strength, ``dv = a * power``
+against a fixed ``0.0025 cos(3 x)``)."""
 
 CLAIMS_CPU_WORLDS: dict[str, dict[str, str]] = {
     "InvertedDoublePendulum-v5": {"harder": "gravity:2", "easier": "gravity:0.5"},
@@ -251,7 +253,8 @@ def _perturb_classic(env, env_id: str, terms: dict[str, float]) -> None:
             raise PerturbationError(
                 f"env {env_id!r} has no MuJoCo model and no {name!r} to scale: a classic-control "
                 f"env takes only {sorted(CLASSIC_FIELDS)} through its attributes "
-                f"{sorted(CLASSIC_FIELDS.values())}, e.g. 'gravity:1.5' on Pendulum-v1"
+                f"{sorted(CLASSIC_FIELDS.values())} where it has them, e.g. 'gravity:1.5' on "
+                "Pendulum-v1 or 'gear:0.5' on MountainCarContinuous-v0"
             )
         setattr(base, attr, float(getattr(base, attr)) * factor)
 

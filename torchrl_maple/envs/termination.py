@@ -76,12 +76,11 @@ def bounded_only_termination(
     return halfcheetah_termination(obs, act, next_obs)
 
 
-def reacher_termination(
-    obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor
-) -> torch.Tensor:
-    """Reacher-v5 has no terminal state: done only if the model's state is not finite or some
-    ``|s'| >= 1000``. Not :func:`halfcheetah_termination`'s 100: a motor held at full control
-    (gear 200 against damping 1) spins the arm to ~126 rad/s within one 50-step episode."""
+def arm_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+    """The arms (Reacher-v5, Pusher-v5) have no terminal state: done only if the model's state is
+    not finite or some ``|s'| >= 1000``. Not :func:`halfcheetah_termination`'s 100: Reacher's
+    motor held at full control (gear 200 against damping 1) spins the arm to ~126 rad/s within
+    one 50-step episode, a real state."""
     healthy = torch.isfinite(next_obs).all(-1) & (next_obs.abs() < 1000).all(-1)
     return (~healthy).unsqueeze(-1)
 
@@ -97,7 +96,8 @@ TERMINATION_RULES: dict[str, TerminationFn] = {
     "halfcheetah": halfcheetah_termination,
     "inverteddoublependulum": inverted_double_pendulum_termination,
     "pendulum": bounded_only_termination,
-    "reacher": reacher_termination,
+    "reacher": arm_termination,
+    "pusher": arm_termination,
     "none": never_terminate,
 }
 """Family name -> rule; add others (``ant``, ...) with :func:`register_termination`."""
