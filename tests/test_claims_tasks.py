@@ -20,9 +20,10 @@ from torchrl_maple.envs.perturb import CLAIMS_CPU_WORLDS, PERTURB_FIELDS, Pertur
 
 TASKS = ("InvertedDoublePendulum-v5", "Pendulum-v1")
 """The tasks with changed worlds."""
-MEASURED = (*TASKS, "Reacher-v5", "Pusher-v5")
-"""Every task with shipped snapshots and reference returns (Reacher and Pusher failed the
-suite's worlds gate, so they have no changed worlds)."""
+ARMS = ("Reacher-v5", "Pusher-v5")
+MEASURED = (*TASKS, *ARMS, "MountainCarContinuous-v0")
+"""Every task with shipped snapshots and reference returns (the arms and the mountain car
+failed the suite's worlds gate, so they have no changed worlds)."""
 NO_TERMINAL = ("Pendulum-v1", "Reacher-v5", "Pusher-v5")
 QUALITIES = ("medium", "medium-replay")
 
@@ -45,7 +46,7 @@ def _random_rollouts(env_id: str, episodes: int, max_steps: int = 200):
     return as_tensor(obs), as_tensor(act), as_tensor(nxt), np.asarray(term)
 
 
-@pytest.mark.parametrize("env_id", MEASURED)
+@pytest.mark.parametrize("env_id", (*TASKS, *ARMS))
 def test_termination_rule_matches_the_env(env_id):
     obs, act, nxt, terminated = _random_rollouts(env_id, episodes=40, max_steps=60)
     predicted = get_termination(env_id)(obs, act, nxt)
@@ -79,6 +80,25 @@ def test_reacher_rule_lets_a_fast_arm_live():
     fast[6], far[6], nan[7] = 126.0, 1000.0, float("nan")
     nxt = torch.tensor([state, fast, far, nan], dtype=torch.float32)
     assert rule(nxt, torch.zeros(4, 2), nxt).squeeze(-1).tolist() == [False, False, True, True]
+
+
+def test_mountain_car_rule_is_the_goal():
+    """By hand: at x = 0.46 moving right the car is at the goal; moving left, or short of 0.45,
+    it is not; a NaN state is done. Checked against the env from a state set next to the goal."""
+    rule = get_termination("MountainCarContinuous-v0")
+    nxt = torch.tensor([[0.46, 0.01], [0.46, -0.01], [0.3, 0.05], [float("nan"), 0.0]])
+    assert rule(nxt, torch.zeros(4, 1), nxt).squeeze(-1).tolist() == [True, False, False, True]
+    env = gym.make("MountainCarContinuous-v0")
+    env.reset(seed=0)
+    env.unwrapped.state = np.array([0.44, 0.02])
+    obs, _, terminated, _, _ = env.step(np.array([1.0], dtype=np.float32))
+    assert (
+        terminated
+        and rule(
+            *(torch.tensor(x[None], dtype=torch.float32) for x in (obs, np.ones(1), obs))
+        ).item()
+    )
+    env.close()
 
 
 def _state(env) -> tuple:

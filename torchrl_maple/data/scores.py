@@ -18,6 +18,7 @@ REFERENCE_SCORES: dict[str, tuple[float, float]] = {
     "inverteddoublependulum": (49.09, 9355.03),
     "reacher": (-43.29, -5.38),
     "pusher": (-149.22, -38.52),
+    "mountaincarcontinuous": (-33.25, -0.71),
 }
 """family -> (random return, expert return), D4RL's ``REF_MIN_SCORE`` / ``REF_MAX_SCORE``.
 
@@ -35,6 +36,7 @@ CANONICAL_GYM_IDS: dict[str, str] = {
     "inverteddoublependulum": "InvertedDoublePendulum-v5",
     "reacher": "Reacher-v5",
     "pusher": "Pusher-v5",
+    "mountaincarcontinuous": "MountainCarContinuous-v0",
 }
 """family -> the gymnasium env that stands for it here."""
 

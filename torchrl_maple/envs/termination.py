@@ -85,6 +85,15 @@ def arm_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor
     return (~healthy).unsqueeze(-1)
 
 
+def mountain_car_termination(
+    obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor
+) -> torch.Tensor:
+    """MountainCarContinuous-v0: done at the goal, position ``s'[0] >= 0.45`` with velocity
+    ``s'[1] >= 0`` (gymnasium's ``goal_position`` and ``goal_velocity``), or if not finite."""
+    goal = (next_obs[:, 0] >= 0.45) & (next_obs[:, 1] >= 0.0)
+    return (goal | ~torch.isfinite(next_obs).all(-1)).unsqueeze(-1)
+
+
 def never_terminate(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
     """Never done (the state bounds of the model env still terminate)."""
     return torch.zeros(next_obs.shape[0], 1, dtype=torch.bool, device=next_obs.device)
@@ -98,6 +107,7 @@ TERMINATION_RULES: dict[str, TerminationFn] = {
     "pendulum": bounded_only_termination,
     "reacher": arm_termination,
     "pusher": arm_termination,
+    "mountaincarcontinuous": mountain_car_termination,
     "none": never_terminate,
 }
 """Family name -> rule; add others (``ant``, ...) with :func:`register_termination`."""
