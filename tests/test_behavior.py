@@ -173,8 +173,13 @@ def test_qualities_from_a_published_run(pendulum_run, tmp_path):
 
 
 def _assert_within_noise(meta: dict, snap: dict) -> None:
+    """Within 4 standard errors, with one std for both samples: the larger of the two. The
+    manifest's std comes from the 5 episodes that picked the snapshot, too few to estimate it
+    (Pusher's medium: 1.49 on 5 episodes against 5.96 on 50), and the snapshot was picked as the
+    first whose noisy evaluation passed the target, so its mean leans high as well."""
     n_a, n_b = meta["behavior_episodes"], snap["eval_episodes"]
-    se = math.sqrt(meta["behavior_return_std"] ** 2 / n_a + snap["return_std"] ** 2 / n_b)
+    std = max(meta["behavior_return_std"], snap["return_std"])
+    se = std * math.sqrt(1 / n_a + 1 / n_b)
     assert abs(meta["behavior_return_mean"] - snap["return_mean"]) <= 4 * se + 1e-6, (meta, snap)
 
 
