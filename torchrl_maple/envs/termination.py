@@ -16,9 +16,9 @@ from torchrl_maple.data.scores import env_family
 TerminationFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
 
-def _finite_and_bounded(next_obs: torch.Tensor) -> torch.Tensor:
-    """``[N]``: the state is finite and every ``|s'| < 100`` (shared by the MuJoCo rules)."""
-    return torch.isfinite(next_obs).all(-1) & (next_obs.abs() < 100).all(-1)
+def _finite_and_bounded(next_obs: torch.Tensor, bound: float = 100.0) -> torch.Tensor:
+    """``[N]``: the state is finite and every ``|s'| < bound`` (shared by the MuJoCo rules)."""
+    return torch.isfinite(next_obs).all(-1) & (next_obs.abs() < bound).all(-1)
 
 
 def hopper_termination(
@@ -81,8 +81,7 @@ def arm_termination(obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor
     not finite or some ``|s'| >= 1000``. Not :func:`halfcheetah_termination`'s 100: Reacher's
     motor held at full control (gear 200 against damping 1) spins the arm to ~126 rad/s within
     one 50-step episode, a real state."""
-    healthy = torch.isfinite(next_obs).all(-1) & (next_obs.abs() < 1000).all(-1)
-    return (~healthy).unsqueeze(-1)
+    return (~_finite_and_bounded(next_obs, bound=1000.0)).unsqueeze(-1)
 
 
 def mountain_car_termination(
