@@ -23,9 +23,13 @@ FIELDS = {
     "friction": ["geom_friction"],
     "gear": ["actuator_gear"],
     "damping": ["dof_damping"],
+    "viscosity": ["opt.viscosity"],
+    "fluid_density": ["opt.density"],
 }
 OTHERS = [
     "opt.gravity",
+    "opt.viscosity",
+    "opt.density",
     "opt.timestep",
     "body_mass",
     "body_inertia",
@@ -156,6 +160,50 @@ def test_gear_scales_the_mountain_cars_engine(factor):
     env.close()
     with pytest.raises(PerturbationError, match="'gear'.*Pendulum-v1"):
         make_perturbed_env("Pendulum-v1", "gear:0.5")
+
+
+def _fluid_force(model) -> np.ndarray:
+    """Swimmer's fluid force on its five dofs for one fixed moving state."""
+    data = mujoco.MjData(model)
+    data.qpos[2:] = [0.3, -0.4, 0.5]
+    data.qvel[:] = [0.7, -0.2, 0.9, -1.1, 1.3]
+    mujoco.mj_forward(model, data)
+    return data.qfrc_fluid.copy()
+
+
+@pytest.mark.parametrize("visc,dens", [(2.0, 1.0), (1.0, 0.25), (3.0, 0.5)])
+def test_fluid_kinds_scale_the_stokes_and_the_quadratic_drag(visc, dens):
+    """By hand: MuJoCo's fluid force is Stokes drag, linear in the viscosity, plus quadratic
+    drag, linear in the density. So with ``A`` the force of the viscosity alone (density 0) and
+    ``B`` that of the density alone, the changed fluid gives ``visc * A + dens * B``."""
+    env, base = _model("Swimmer-v5")
+    assert (float(base.opt.viscosity), float(base.opt.density)) == (0.1, 4000.0)
+    only_viscous = mujoco.MjModel.from_xml_path(env.unwrapped.fullpath)
+    only_viscous.opt.density = 0.0
+    only_quadratic = mujoco.MjModel.from_xml_path(env.unwrapped.fullpath)
+    only_quadratic.opt.viscosity = 0.0
+    viscous, quadratic = _fluid_force(only_viscous), _fluid_force(only_quadratic)
+    assert np.abs(viscous).max() > 1e-3 and np.abs(quadratic).max() > 1e-3
+    np.testing.assert_allclose(_fluid_force(base), viscous + quadratic, rtol=1e-9, atol=1e-12)
+    changed_env, changed = _model("Swimmer-v5", f"viscosity:{visc},fluid_density:{dens}")
+    np.testing.assert_allclose(
+        _fluid_force(changed), visc * viscous + dens * quadratic, rtol=1e-9, atol=1e-12
+    )
+    env.close()
+    changed_env.close()
+
+
+@pytest.mark.parametrize(
+    "env_id,spec,field",
+    [
+        ("Swimmer-v5", "damping:2", "dof_damping"),
+        ("Hopper-v5", "viscosity:2", "opt.viscosity"),
+        ("Walker2d-v5", "fluid_density:0.5", "opt.density"),
+    ],
+)
+def test_a_kind_that_cannot_act_is_refused(env_id, spec, field):
+    with pytest.raises(PerturbationError, match=rf"{env_id}.*{field} is zero.*non-zero"):
+        make_perturbed_env(env_id, spec)
 
 
 def _rollout_obs(env, steps: int = 60) -> np.ndarray:

@@ -13,7 +13,14 @@ Walker2d, the gravity of HalfCheetah, the friction of Hopper. Here a *perturbati
   MuJoCo combines two geoms' friction with a max, so every contact's friction scales by ``F``;
 * ``gear:F`` -- every ``model.actuator_gear`` scaled by ``F``: the motors' strength (the same
   control gives ``F`` times the force or torque);
-* ``damping:F`` -- every ``model.dof_damping`` (the joints' viscous damping) scaled by ``F``.
+* ``damping:F`` -- every ``model.dof_damping`` (the joints' viscous damping) scaled by ``F``;
+* ``viscosity:F`` and ``fluid_density:F`` -- the medium's ``model.opt.viscosity`` and
+  ``model.opt.density``: MuJoCo's fluid forces (Swimmer-v5 swims through a fluid of density 4000
+  and viscosity 0.1), whose Stokes drag is linear in the viscosity and whose quadratic drag is
+  linear in the density.
+
+A kind whose fields are all zero in an env (``damping`` on Swimmer-v5, ``viscosity`` on Hopper-v5)
+would change nothing, so it is refused with an error naming the field.
 
 Classic control has no MuJoCo model: there ``gravity:F`` scales Pendulum-v1's ``g``, ``mass:F``
 its ``m``, and ``gear:F`` MountainCarContinuous-v0's ``power`` (:data:`CLASSIC_FIELDS`).
@@ -42,6 +49,8 @@ PERTURB_FIELDS: dict[str, tuple[str, ...]] = {
     "friction": ("geom_friction",),
     "gear": ("actuator_gear",),
     "damping": ("dof_damping",),
+    "viscosity": ("opt.viscosity",),
+    "fluid_density": ("opt.density",),
 }
 """perturbation name -> the MuJoCo model fields it scales."""
 
@@ -128,7 +137,11 @@ def parse_perturbation(spec) -> dict[str, float]:
             name, value = match.groups()
         name = str(name).strip().lower()
         if name not in PERTURB_FIELDS:
-            hint = " (the paper's 'density' is 'mass' here)" if name == "density" else ""
+            hint = (
+                " (the paper's 'density' is 'mass' here) and a fluid's density 'fluid_density'"
+                if name == "density"
+                else ""
+            )
             raise _bad(spec, f"unknown field {name!r}{hint}")
         if name in out:
             raise _bad(spec, f"{name!r} is given twice")
@@ -176,6 +189,7 @@ def apply_perturbation(model, spec, data=None) -> dict[str, float]:
     recomputed with ``mujoco.mj_setConst(model, data)``.
     """
     terms = parse_perturbation(spec)
+    _check_acts(model, terms)
     if "gravity" in terms:
         model.opt.gravity[:] = np.asarray(model.opt.gravity) * terms["gravity"]
     if "mass" in terms:
@@ -192,7 +206,30 @@ def apply_perturbation(model, spec, data=None) -> dict[str, float]:
         model.actuator_gear[:] = model.actuator_gear * terms["gear"]
     if "damping" in terms:
         model.dof_damping[:] = model.dof_damping * terms["damping"]
+    if "viscosity" in terms:
+        model.opt.viscosity = float(model.opt.viscosity) * terms["viscosity"]
+    if "fluid_density" in terms:
+        model.opt.density = float(model.opt.density) * terms["fluid_density"]
     return terms
+
+
+def _model_field(model, path: str) -> np.ndarray:
+    value = model
+    for part in path.split("."):
+        value = getattr(value, part)
+    return np.asarray(value, dtype=float)
+
+
+def _check_acts(model, terms: dict[str, float]) -> None:
+    """Refuse a kind whose every field is zero in this model: scaling it would change nothing."""
+    for name in terms:
+        fields = PERTURB_FIELDS[name]
+        if all(not np.any(_model_field(model, f)) for f in fields):
+            raise PerturbationError(
+                f"{name}:{terms[name]:g} cannot change this env: its {' and '.join(fields)} "
+                f"{'is' if len(fields) == 1 else 'are'} zero, so any factor leaves the dynamics "
+                "as they are; choose a kind whose field is non-zero here"
+            )
 
 
 def _mujoco_parts(env, env_id: str):
@@ -234,7 +271,11 @@ def _perturb(env, env_id: str, terms: dict[str, float]) -> None:
         _perturb_classic(env, env_id, terms)
     elif terms:  # an unperturbed env may be any env
         model, data = _mujoco_parts(env, env_id)
-        apply_perturbation(model, terms, data)
+        try:
+            apply_perturbation(model, terms, data)
+        except PerturbationError as err:
+            env.close()
+            raise PerturbationError(f"env {env_id!r}: {err}") from None
     env.unwrapped.perturbation = terms
 
 
