@@ -10,11 +10,13 @@ Prints ONE JSON object: per algo and path, the process-time ms per update and it
 
 * ``reference``: the earlier update -- every loss term at every step (TD3+BC's actor loss also on
   the steps it is not applied, detached) and TorchRL's ``DefaultOptimizationStepper``, which
-  computes the global gradient norm and synchronises on it (``float``) every update;
+  computes the global gradient norm and synchronises on it (``float``) every update; CQL's
+  conservative term is TorchRL's ``CQLLoss`` estimator (``conservative_estimator=torchrl``);
 * ``lean``: what ``BaselineTrainer`` runs now -- ``GroupedLoss(lazy=True)`` computes a delayed
   group only when it is applied, and no gradient norm is taken; TD3+BC steps its critic, then
   its actor against the updated critic (``SequentialOptimizationStepper``, the reference's order:
-  two backward passes and two Adam calls on the actor's steps).
+  two backward passes and two Adam calls on the actor's steps); CQL's conservative term is the
+  paper's CQL(H) estimator (``CQLHLoss``).
 
 Without ``--dataset`` the batches come from a synthetic Hopper-sized buffer (200,000
 transitions, observation 11, action 3): the cost of an update does not depend on the values.
@@ -83,7 +85,8 @@ def _timed_step(opt, split: dict, clock, compute, *args, grad_norm: bool = False
 def bench_one(name: str, path: str, data: TensorDict, updates: int, warmup: int) -> dict:
     obs_dim, act_dim = data[K.OBSERVATION].shape[-1], data[K.ACTION].shape[-1]
     ref = path == "reference"
-    b = make_baseline(name, obs_dim, act_dim, seed=0, vmap=ref, lean=not ref)
+    hparams = {"conservative_estimator": "torchrl"} if ref and name == "cql" else None
+    b = make_baseline(name, obs_dim, act_dim, seed=0, vmap=ref, lean=not ref, hparams=hparams)
     grouped = GroupedLoss(b, lazy=path == "lean")
     opt = torch.optim.Adam([{"params": g.params, "lr": g.lr} for g in b.groups.values()])
     buffer = make_transition_buffer(data.select(*BATCH_KEYS), 256)

@@ -2,7 +2,8 @@
 
 Each value must have the type of its default (CORL's, :data:`~torchrl_maple.baselines.DEFAULTS`,
 the algorithm registry's view): switches boolean, widths lists of ints >= 1, counts ints >= 1,
-the :data:`UNIT` ones in ``(0, 1]``, learning rates > 0, others >= 0; a name the baseline does
+the :data:`UNIT` ones in ``(0, 1]``, learning rates > 0, the :data:`CHOICES` one of their
+names, others >= 0; a name the baseline does
 not have is an :class:`~torchrl_maple.errors.UnknownNameError` listing the ones it has. A new
 algorithm registered with its defaults is checked the same way, with no change here.
 """
@@ -13,10 +14,13 @@ from collections.abc import Mapping
 
 from torchrl_maple.ranges import layer_widths, number_in, one_of, positive_int
 
-__all__ = ["UNIT", "check_hparams"]
+__all__ = ["CHOICES", "UNIT", "check_hparams"]
 
 UNIT = ("gamma", "tau", "expectile")
 """Hyper-parameters in ``(0, 1]``."""
+
+CHOICES = {"conservative_estimator": ("cql_h", "torchrl")}
+"""Hyper-parameters that name one of a few choices."""
 
 
 def check_hparams(algo: str, hparams: Mapping, prefix: str = "algo.hparams") -> None:
@@ -30,6 +34,8 @@ def check_hparams(algo: str, hparams: Mapping, prefix: str = "algo.hparams") -> 
         key, default = f"{prefix}.{name}", defaults.get(name)
         if name not in defaults:
             one_of(f"{prefix}", name, sorted(defaults))
+        elif isinstance(default, str):
+            one_of(key, value, CHOICES[name])
         elif isinstance(default, bool):
             check_bool(key, value)
         elif isinstance(default, list):

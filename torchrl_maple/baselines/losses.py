@@ -6,7 +6,8 @@
   variant); rewards scaled by ``1000 / (max - min return)``.
 * CQL (Kumar et al. 2020): :class:`torchrl.objectives.CQLLoss` -- SAC with the conservative
   ``logsumexp Q - Q(data)`` term (weight 10, 10 sampled actions, no Lagrange), auto-tuned alpha;
-  CORL's tanh-Gaussian actor and orthogonally initialised ``Q``.
+  CORL's tanh-Gaussian actor and orthogonally initialised ``Q``; the conservative term is the
+  reference's CQL(H) estimator (:class:`~torchrl_maple.baselines.cql_loss.CQLHLoss`).
 * TD3+BC (Fujimoto & Gu 2021): :class:`torchrl.objectives.TD3BCLoss` -- TD3 with ``alpha = 2.5``
   and a BC term in the actor loss; actor and targets updated every second step.
 * BC: :class:`torchrl.objectives.BCLoss` -- MSE of a deterministic tanh policy to the data.
@@ -28,6 +29,8 @@ from tensordict import TensorDict
 from torchrl.objectives import BCLoss, CQLLoss, IQLLoss, SoftUpdate, TD3BCLoss
 
 from torchrl_maple.algorithms import MODEL_FREE, algorithm_names, get_algorithm
+from torchrl_maple.baselines.cql_loss import CQLHLoss
+from torchrl_maple.baselines.hparams import CHOICES
 from torchrl_maple.baselines.networks import (
     action_spec,
     make_cql_actor,
@@ -36,6 +39,7 @@ from torchrl_maple.baselines.networks import (
     make_qvalue,
     make_value,
 )
+from torchrl_maple.ranges import one_of
 
 
 class _RegisteredDefaults(Mapping):
@@ -90,6 +94,7 @@ CORL_DEFAULTS: dict[str, dict] = {
         hidden=[256, 256, 256],
         orthogonal_init=True,
         normalize_reward=False,
+        conservative_estimator="cql_h",  # "torchrl": CQLLoss's own (cql_loss.py's docstring)
     ),
     # CORL algorithms/offline/td3_bc.py (= Fujimoto & Gu's TD3_BC)
     "td3bc": dict(
@@ -301,7 +306,10 @@ def _cql(obs_dim, action_dim, low, high, norm, hp) -> Baseline:
     )
     orthogonal = bool(hp["orthogonal_init"])
     q = make_qvalue(obs_dim, action_dim, hidden=hp["hidden"], orthogonal_init=orthogonal, **norm)
-    loss = CQLLoss(
+    estimator = hp["conservative_estimator"]
+    one_of("conservative_estimator", estimator, CHOICES["conservative_estimator"])
+    extra = dict(action_low=low, action_high=high) if estimator == "cql_h" else {}
+    loss = (CQLHLoss if estimator == "cql_h" else CQLLoss)(
         actor,
         q,
         loss_function="l2",
@@ -313,6 +321,7 @@ def _cql(obs_dim, action_dim, low, high, norm, hp) -> Baseline:
         max_q_backup=hp["max_q_backup"],
         deterministic_backup=hp["deterministic_backup"],
         deactivate_vmap=not hp["_vmap"],
+        **extra,
     )
     loss.make_value_estimator(gamma=hp["gamma"])
     groups = {

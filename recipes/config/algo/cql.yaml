@@ -19,3 +19,4 @@ hparams:
   hidden: [256, 256, 256]   # Q networks
   orthogonal_init: true     # Q networks: orthogonal, gain sqrt(2); last layer gain 1e-2
   normalize_reward: false   # CORL: true on hopper-medium only
+  conservative_estimator: cql_h  # the paper's CQL(H) log-sum-exp over 3 x num_random actions a state; torchrl: CQLLoss's own
