@@ -169,7 +169,7 @@ def _references(args) -> dict:
 
 
 def _worlds(args) -> dict:
-    worlds = ["original", *args.harder, *args.easier]
+    worlds = list(dict.fromkeys(["original", *args.harder, *args.easier]))  # each once
     table = {}
     for world in worlds:
         spec = None if world == "original" else world

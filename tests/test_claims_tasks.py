@@ -21,10 +21,10 @@ from torchrl_maple.envs.perturb import CLAIMS_CPU_WORLDS, PERTURB_FIELDS, Pertur
 TASKS = ("InvertedDoublePendulum-v5", "Pendulum-v1")
 """The tasks with changed worlds."""
 ARMS = ("Reacher-v5", "Pusher-v5")
-MEASURED = (*TASKS, *ARMS, "MountainCarContinuous-v0")
+MEASURED = (*TASKS, *ARMS, "MountainCarContinuous-v0", "Swimmer-v5")
 """Every task with shipped snapshots and reference returns (the arms and the mountain car
 failed the suite's worlds gate, so they have no changed worlds)."""
-NO_TERMINAL = ("Pendulum-v1", "Reacher-v5", "Pusher-v5")
+NO_TERMINAL = ("Pendulum-v1", "Reacher-v5", "Pusher-v5", "Swimmer-v5")
 QUALITIES = ("medium", "medium-replay")
 
 
@@ -46,7 +46,7 @@ def _random_rollouts(env_id: str, episodes: int, max_steps: int = 200):
     return as_tensor(obs), as_tensor(act), as_tensor(nxt), np.asarray(term)
 
 
-@pytest.mark.parametrize("env_id", (*TASKS, *ARMS))
+@pytest.mark.parametrize("env_id", (*TASKS, *ARMS, "Swimmer-v5"))
 def test_termination_rule_matches_the_env(env_id):
     obs, act, nxt, terminated = _random_rollouts(env_id, episodes=40, max_steps=60)
     predicted = get_termination(env_id)(obs, act, nxt)

@@ -96,8 +96,8 @@ def test_from_config_reads_each_field_from_its_section_and_renames_sections():
 def test_the_termination_rule_falls_back_to_the_env():
     assert ModelEnvConfig().check_termination("Hopper-v5") == "Hopper-v5"
     assert ModelEnvConfig(termination="none").check_termination("Hopper-v5") == "none"
-    with pytest.raises(UnknownNameError, match=r"^env_id='Swimmer-v5'.*algo\.termination"):
-        ModelEnvConfig().check_termination("Swimmer-v5")
+    with pytest.raises(UnknownNameError, match=r"^env_id='HumanoidStandup-v5'.*algo\.termination"):
+        ModelEnvConfig().check_termination("HumanoidStandup-v5")
 
 
 def test_the_world_model_config_checks_the_dataset_size_unless_it_loads_a_file():

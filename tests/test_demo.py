@@ -63,4 +63,4 @@ def test_demo_worlds_are_the_claims_worlds_else_the_table5_cases(monkeypatch):
         "friction x 0.5": "friction:0.5",
         "friction x 1.5": "friction:1.5",
     }
-    assert demo.changed_worlds("Swimmer-v5") == {}
+    assert demo.changed_worlds("HumanoidStandup-v5") == {}

@@ -202,7 +202,7 @@ def test_normalized_score_uses_minari_references(minari_root):
     # hand: 100 * (490 - (-10)) / (990 - (-10)) = 50
     assert normalized_score(490.0, "Hopper-v5", dataset_reference(meta)) == pytest.approx(50.0)
     assert score_reference({}, "Hopper-v5") == "d4rl"
-    assert score_reference({}, "Swimmer-v5") is None
+    assert score_reference({}, "HumanoidStandup-v5") is None
     import minari  # Minari's own score is the same on its 0-1 scale
 
     assert minari.get_normalized_score(minari.load_dataset("local/hopper/refs-v0"), 490.0) == 0.5

@@ -225,7 +225,7 @@ def test_with_task_from_metadata_file_name_or_nothing(caplog):
         ({}, "walker2d-medium-expert-v2.hdf5", "Walker2d-v5", "walker2d-medium-expert"),
         ({}, "data.hdf5", "Hopper-v5", None),
         ({"quality": "medium"}, "x.hdf5", "Pendulum-v1", "pendulum-medium"),
-        ({"quality": "medium"}, "x.hdf5", "Swimmer-v5", None),
+        ({"quality": "medium"}, "x.hdf5", "HumanoidStandup-v5", None),
     ]
     with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
         for meta, name, env_id, expected in cases:

@@ -23,8 +23,8 @@ def test_normalized_score_matches_hand_computation():
 
 def test_unknown_env_family_is_a_clear_error():
     assert env_family("half_cheetah-random") == "halfcheetah"
-    with pytest.raises(KeyError, match="no D4RL reference scores for env 'Swimmer-v5'"):
-        reference_scores("Swimmer-v5")
+    with pytest.raises(KeyError, match="no D4RL reference scores for env 'HumanoidStandup-v5'"):
+        reference_scores("HumanoidStandup-v5")
 
 
 def test_generated_halfcheetah_reads_back(halfcheetah_5k):

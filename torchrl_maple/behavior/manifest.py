@@ -34,6 +34,7 @@ MEDIUM_TARGETS = {
     "Reacher-v5": -23.25,
     "Pusher-v5": -91.53,
     "MountainCarContinuous-v0": -16.97,
+    "Swimmer-v5": 25.55,
 }
 """About D4RL's medium-v2 returns (halfcheetah, hopper, walker2d): the default medium targets.
 The claims suite's tasks (no D4RL data): half-way between the uniform-random policy's and the

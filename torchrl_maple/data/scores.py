@@ -19,6 +19,7 @@ REFERENCE_SCORES: dict[str, tuple[float, float]] = {
     "reacher": (-43.29, -5.38),
     "pusher": (-149.22, -38.52),
     "mountaincarcontinuous": (-33.25, -0.71),
+    "swimmer": (0.8, 52.04),
 }
 """family -> (random return, expert return), D4RL's ``REF_MIN_SCORE`` / ``REF_MAX_SCORE``.
 
@@ -37,6 +38,7 @@ CANONICAL_GYM_IDS: dict[str, str] = {
     "reacher": "Reacher-v5",
     "pusher": "Pusher-v5",
     "mountaincarcontinuous": "MountainCarContinuous-v0",
+    "swimmer": "Swimmer-v5",
 }
 """family -> the gymnasium env that stands for it here."""
 

@@ -71,8 +71,9 @@ def inverted_double_pendulum_termination(
 def bounded_only_termination(
     obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor
 ) -> torch.Tensor:
-    """Pendulum-v1 has no terminal state (``|s'| <= 8``): done only if the model's state is not
-    finite or some ``|s'| >= 100`` (:func:`halfcheetah_termination`'s rule)."""
+    """Pendulum-v1 (``|s'| <= 8``) and Swimmer-v5 (``|s'|`` ~7 at most, at full control) have no
+    terminal state: done only if the model's state is not finite or some ``|s'| >= 100``
+    (:func:`halfcheetah_termination`'s rule)."""
     return halfcheetah_termination(obs, act, next_obs)
 
 
@@ -107,6 +108,7 @@ TERMINATION_RULES: dict[str, TerminationFn] = {
     "reacher": arm_termination,
     "pusher": arm_termination,
     "mountaincarcontinuous": mountain_car_termination,
+    "swimmer": bounded_only_termination,
     "none": never_terminate,
 }
 """Family name -> rule; add others (``ant``, ...) with :func:`register_termination`."""
