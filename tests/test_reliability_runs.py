@@ -98,7 +98,10 @@ def test_no_silent_generation_under_a_users_path(tmp_path, monkeypatch, capsys):
     ("overrides", "named"),
     [
         (["env=NoSuch-v0"], "env='NoSuch-v0': not a registered gymnasium id"),
-        (["env=HumanoidStandup-v5", "quality=random"], "env='HumanoidStandup-v5': no behaviour snapshots"),
+        (
+            ["env=HumanoidStandup-v5", "quality=random"],
+            "env='HumanoidStandup-v5': no behaviour snapshots",
+        ),
         (["quality=medium-expert", "size=1"], "size=1: quality medium-expert collects 2 parts"),
         (["quality=mediun"], "quality='mediun': unknown quality"),
     ],
