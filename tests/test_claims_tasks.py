@@ -18,10 +18,10 @@ from torchrl_maple.data.scores import normalized_score, reference_scores
 from torchrl_maple.envs import get_termination, make_perturbed_env, register_perturbed_env
 from torchrl_maple.envs.perturb import CLAIMS_CPU_WORLDS, PERTURB_FIELDS, PerturbationError
 
-TASKS = ("InvertedDoublePendulum-v5", "Pendulum-v1")
+TASKS = ("InvertedDoublePendulum-v5", "Pendulum-v1", "Swimmer-v5")
 """The tasks with changed worlds."""
 ARMS = ("Reacher-v5", "Pusher-v5")
-MEASURED = (*TASKS, *ARMS, "MountainCarContinuous-v0", "Swimmer-v5")
+MEASURED = (*TASKS, *ARMS, "MountainCarContinuous-v0")
 """Every task with shipped snapshots and reference returns (the arms and the mountain car
 failed the suite's worlds gate, so they have no changed worlds)."""
 NO_TERMINAL = ("Pendulum-v1", "Reacher-v5", "Pusher-v5", "Swimmer-v5")
@@ -46,7 +46,7 @@ def _random_rollouts(env_id: str, episodes: int, max_steps: int = 200):
     return as_tensor(obs), as_tensor(act), as_tensor(nxt), np.asarray(term)
 
 
-@pytest.mark.parametrize("env_id", (*TASKS, *ARMS, "Swimmer-v5"))
+@pytest.mark.parametrize("env_id", (*TASKS, *ARMS))
 def test_termination_rule_matches_the_env(env_id):
     obs, act, nxt, terminated = _random_rollouts(env_id, episodes=40, max_steps=60)
     predicted = get_termination(env_id)(obs, act, nxt)
