@@ -68,10 +68,10 @@ CLAIMS_CPU_WORLDS: dict[str, dict[str, str]] = {
 the poles of InvertedDoublePendulum fall faster (gravity x 2) or slower (x 0.5); Pendulum's
 torque moves a heavier (mass x 1.5: ``3 u / (m l^2)``) or lighter (x 0.5) rod against the same
 gravity; Swimmer swims through a fluid half as dense (its thrust is the fluid's drag) or with
-motors three times as strong. IDP's are a second choice, made by a rule written down before its candidates were
-measured on the behaviour snapshots (a first choice, gravity x 1.5, did not move the behaviour
-policy's return); Swimmer's were picked by the suite's last-round rule from 24 measured
-candidates (docs/results/claims_cpu/README.md)."""
+motors three times as strong. IDP's are a second choice, made by a rule written down before its
+candidates were measured on the behaviour snapshots (a first choice, gravity x 1.5, did not
+move the behaviour policy's return); Swimmer's were picked by the suite's last-round rule from
+24 measured candidates (docs/results/claims_cpu/README.md)."""
 
 FACTOR_RANGE = (0.01, 100.0)
 """Allowed factors: the paper scales by 0.5 and 1.5; beyond x100 (or below x0.01) MuJoCo's
