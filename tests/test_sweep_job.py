@@ -83,6 +83,7 @@ def _run(cmd: list[str]) -> subprocess.CompletedProcess:
     return proc
 
 
+@pytest.mark.slow  # ~50 s; CI keeps test_benchmark's skip of finished runs and the kill test
 def test_a_rerun_skips_finished_jobs_and_reruns_a_stopped_one(hopper_data, tmp_path):
     root = tmp_path / "root"
     _run(_offline_sweep(hopper_data, root))
