@@ -53,10 +53,20 @@ SHARE_THRESHOLD = 0.25
 the 99th percentile of the shuffled-label null (both fixed before the runs)."""
 
 
-def find_runs(root: Path) -> list[dict]:
-    """Every finished run under ``root/<task>/<algo>/seed_<seed>/summary.json``."""
+def find_runs(root: Path, tasks: list[str] | None = None) -> list[dict]:
+    """Every finished run under ``root/<task>/<algo>/seed_<seed>/summary.json``; with ``tasks``,
+    only those task folders (a task not found there is an error naming the ones that are)."""
+    paths = sorted(root.glob("*/*/seed_*/summary.json"))
+    if tasks:
+        found = sorted({p.parents[2].name for p in paths})
+        missing = [t for t in tasks if t not in found]
+        if missing:
+            raise ResultsError(
+                root, f"has no runs of {missing}", f"choose --tasks among {found or 'none'}"
+            )
+        paths = [p for p in paths if p.parents[2].name in tasks]
     runs = []
-    for path in sorted(root.glob("*/*/seed_*/summary.json")):
+    for path in paths:
         summary = read_summary(path, strict=True)
         if summary is None or summary.get("status", "finished") != "finished":
             continue
@@ -427,12 +437,16 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--eval-seed", type=int, default=0)
     parser.add_argument("--tolerance", type=float, default=5.0)
+    parser.add_argument(
+        "--tasks", default=None, help="comma-separated task folders to report (default: all)"
+    )
     args = parser.parse_args(argv)
     if args.episodes < 2:
         parser.error("--episodes must be at least 2")
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # one line per deployment
-    result = build(find_runs(args.root), args)
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
+    result = build(find_runs(args.root, tasks), args)
     verdicts = claims(result)
     args.out.mkdir(parents=True, exist_ok=True)
     tasks = sorted({c["task"] for c in result["cells"]})

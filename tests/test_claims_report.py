@@ -119,3 +119,20 @@ def test_return_stds_fall_back_to_the_loggers_csv(tmp_path):
     assert claims_cpu.return_stds(tmp_path, summary) == [3.0, 4.5]
     summary["curve"] = [{"return_std": 7.0}, {"return_std": 8.0}]
     assert claims_cpu.return_stds(tmp_path, summary) == [7.0, 8.0]  # the summary's own first
+
+
+def test_find_runs_keeps_the_named_task_folders_only(tmp_path):
+    import shutil
+
+    from torchrl_maple.errors import ResultsError
+
+    ledger = ROOT / "docs" / "results" / "cpu_budget" / "ledger"
+    for task in ("hopper-medium", "walker2d-medium"):
+        src = ledger / task / "bc" / "seed_0" / "summary.json"
+        (tmp_path / task / "bc" / "seed_0").mkdir(parents=True)
+        shutil.copy(src, tmp_path / task / "bc" / "seed_0" / "summary.json")
+    assert len(claims_cpu.find_runs(tmp_path)) == 2
+    (only,) = claims_cpu.find_runs(tmp_path, ["walker2d-medium"])
+    assert only["dir"].parents[1].name == "walker2d-medium"
+    with pytest.raises(ResultsError, match=r"no runs of \['swimmer-medium'\].*hopper-medium"):
+        claims_cpu.find_runs(tmp_path, ["swimmer-medium"])
