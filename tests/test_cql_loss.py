@@ -136,3 +136,17 @@ def test_bad_bounds_and_batches_are_refused():
         CQLHLoss(loss.actor_network, loss.qvalue_network, action_low=1.0, action_high=1.0)
     with pytest.raises(ConfigError, match="flat batch.*reshape"):
         loss.cql_proposals(_batch(4).reshape(2, 2))
+
+
+@pytest.mark.parametrize("hparams", [{"with_lagrange": True}, {"max_q_backup": True}])
+def test_the_variants_run_with_the_reference_term(hparams):
+    """The Lagrange variant reads the per-state conservative terms ``cql_q1_loss`` and
+    ``cql_q2_loss`` (``[B]`` here, as the reference's); the max-backup one changes only the
+    target. Both give finite losses and gradients."""
+    loss, td = _cql(**hparams), _batch()
+    out = loss(td)
+    assert td.get(loss.tensor_keys.cql_q1_loss).shape == (BATCH,)
+    assert all(torch.isfinite(v).all() for v in out.values() if torch.is_tensor(v))
+    (out["loss_qvalue"] + out["loss_cql"]).backward()
+    if hparams.get("with_lagrange"):
+        assert "loss_alpha_prime" in out.keys()
