@@ -116,7 +116,8 @@ def test_task_files_cover_every_dataset():
     tasks = sorted(p.stem for p in (ROOT / "recipes" / "config" / "task").glob("*.yaml"))
     qualities = ("expert", "medium", "medium-expert", "medium-replay", "random")
     locomotion = [f"{e}-{q}" for e in ("halfcheetah", "hopper", "walker2d") for q in qualities]
-    claims = [f"{e}-{q}" for e in ("inverteddoublependulum", "pendulum") for q in qualities[1::2]]
+    claims_envs = ("inverteddoublependulum", "pendulum", "swimmer")
+    claims = [f"{e}-{q}" for e in claims_envs for q in qualities[1::2]]
     assert tasks == sorted(locomotion + claims)  # the claims suite: medium and medium-replay
     for name in tasks:
         task = yaml.safe_load((ROOT / "recipes" / "config" / "task" / f"{name}.yaml").read_text())
