@@ -8,10 +8,11 @@ at the next state ``s'``, each Q-value taken **at s** and lowered by its proposa
 The authors' code (``rlkit/torch/sac/cql.py``), CORL's ``cql.py`` and d3rlpy compute exactly
 this: one log-sum-exp over the ``3 N`` values of each state.
 
-TorchRL 0.14's ``CQLLoss.cql_loss`` differs in two ways, measured here
-(``tests/test_cql_loss.py``): it takes the log-sum-exp over the 3 proposals of each sample
-index separately (a ``[B N, 3]`` tensor, then the mean over the ``N`` indices), and it
-evaluates the next-state policy's actions at ``s'`` instead of ``s``. :class:`CQLHLoss` keeps
+TorchRL 0.14's ``CQLLoss.cql_loss`` differs in three ways (the first pinned by
+``tests/test_cql_loss.py``): it takes the log-sum-exp over the 3 proposals of each sample
+index separately (a ``[B N, 3]`` tensor, then the mean over the ``N`` indices), it evaluates the
+next-state policy's actions at ``s'`` instead of ``s``, and it draws the uniform proposal from
+``[-1, 1]`` whatever the action bounds. :class:`CQLHLoss` keeps
 every other part of ``CQLLoss`` (the SAC terms, alpha, the Lagrange variant) and replaces only
 the conservative term with the reference's estimator.
 """
@@ -89,7 +90,7 @@ class CQLHLoss(CQLLoss):
     ) -> torch.Tensor:
         """``[2, B]``: each critic's ``temp * logsumexp_j((Q(s, a_j) - log p_j) / temp) -
         Q(s, a_data)``, every proposal ``a_j`` taken at the data state ``s``."""
-        batch, k, _ = actions.shape
+        batch = actions.shape[0]
         td = tensordict.select(*self.qvalue_network.in_keys, strict=False).exclude(
             self.tensor_keys.action
         )

@@ -3,9 +3,9 @@
 Each value must have the type of its default (CORL's, :data:`~torchrl_maple.baselines.DEFAULTS`,
 the algorithm registry's view): switches boolean, widths lists of ints >= 1, counts ints >= 1,
 the :data:`UNIT` ones in ``(0, 1]``, learning rates > 0, the :data:`CHOICES` one of their
-names, others >= 0; a name the baseline does
-not have is an :class:`~torchrl_maple.errors.UnknownNameError` listing the ones it has. A new
-algorithm registered with its defaults is checked the same way, with no change here.
+names, others >= 0; a name the baseline does not have is an
+:class:`~torchrl_maple.errors.UnknownNameError` listing the ones it has. A new algorithm
+registered with its defaults is checked the same way, with no change here.
 """
 
 from __future__ import annotations
