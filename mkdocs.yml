@@ -79,6 +79,9 @@ nav:
       - Dataset audit: results/dataset_audit/README.md
       - HalfCheetah, oracle dynamics: results/halfcheetah/README.md
       - Claims suite (CPU scale), tasks and pilot: results/claims_cpu/README.md
+      - cpu budget sweep history: results/cpu_budget/sweep_history.md
+      - World model, speed and accuracy: results/world_model/README.md
+      - Baselines beside d3rlpy: results/baselines_vs_d3rlpy/README.md
   - API reference:
       - Data: api/data.md
       - World model: api/world_model.md

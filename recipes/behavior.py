@@ -6,8 +6,8 @@ checkpoints atomically every ``sac.checkpoint_every`` steps and resumes from ``r
 updates its manifest. Writes ``summary.json``, ``learning_curve.png`` and CSV logs into hydra's
 output directory.
 
-    python recipes/behavior.py env=Hopper-v5 run_dir=/work/behavior_runs/Hopper-v5 publish=true
-    python recipes/behavior.py env=Hopper-v5 run_dir=/work/behavior_runs/Hopper-v5 train=false \
+    python recipes/behavior.py env=Hopper-v5 run_dir=behavior_runs/Hopper-v5 publish=true
+    python recipes/behavior.py env=Hopper-v5 run_dir=behavior_runs/Hopper-v5 train=false \
         publish=true      # publish the snapshots of a run (even one still training)
     python recipes/behavior.py env=Pendulum-v1 sac.total_steps=4000 sac.init_random_steps=500 \
         sac.hidden=[64,64] sac.lr=1e-3 sac.eval_every=500 medium_target=-600

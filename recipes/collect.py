@@ -8,7 +8,7 @@ dataset) and the same as a markdown table, ``datasets.md``, into hydra's output 
 buffer; ``protocol=equal-replay`` gives the equal-share mix of the datasets made before.
 
     python recipes/collect.py env=Hopper-v5 quality=medium size=200000 out=hopper-medium-v5.hdf5
-    python recipes/collect.py suite=mujoco size=200000 out_dir=/work/datasets
+    python recipes/collect.py suite=mujoco size=200000 out_dir=datasets
     python recipes/collect.py env=Hopper-v5 quality=medium format=minari  # a Minari dataset
 """
 

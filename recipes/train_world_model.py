@@ -5,7 +5,7 @@ Writes ``world_model.pt`` (weights, normaliser, elites, config, dataset fingerpr
 run directory.
 
     python recipes/train_world_model.py dataset.path=data/halfcheetah.hdf5
-    python recipes/train_world_model.py dataset.path=/tmp/hc.hdf5 dataset.generate=true \
+    python recipes/train_world_model.py dataset.path=hc.hdf5 dataset.generate=true \
         dataset.generate_env=HalfCheetah-v5 world_model=mopo
     python recipes/train_world_model.py dataset=smoke world_model=smoke   # < 1 min
     python recipes/train_world_model.py dataset.path=FILE resume=true hydra.run.dir=<killed run>

@@ -60,6 +60,41 @@ def test_readme_has_no_dates_local_paths_or_tracker_words():
     assert not re.search(r"issue \d", text, flags=re.I), "a tracker reference in README.md"
 
 
+LOCAL_PATH = re.compile(r"(?<![\w.])/(?:work|tmp|home|root|Users)/[\w.+-]")
+
+
+def _user_pages() -> list[Path]:
+    """The guides (``docs/*.md``), the recipes' configs and docstrings: what a user reads."""
+    return [
+        *sorted((ROOT / "docs").glob("*.md")),
+        *sorted((ROOT / "recipes").rglob("*.yaml")),
+        *sorted((ROOT / "recipes").glob("*.py")),
+    ]
+
+
+@pytest.mark.parametrize("page", _user_pages(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_user_pages_have_no_dates_local_paths_or_tracker_words(page):
+    """Findings and their dates belong in ``docs/results/``; the guides speak to users."""
+    text = page.read_text()
+    where = page.relative_to(ROOT)
+    assert not re.search(r"20\d\d-\d\d-\d\d", text), f"a date in {where}"
+    assert not LOCAL_PATH.search(text), f"a local path in {where}: write ROOT/..."
+    assert not re.search(r"\bissue \d", text, flags=re.I), f"a tracker reference in {where}"
+    assert not re.search(r"\b(this|last|next) session\b", text, flags=re.I), f"{where}"
+
+
+def test_results_reports_have_no_local_paths():
+    """Dated reports may name dates, not this machine's folders (``ROOT/...`` instead)."""
+    files = [
+        p
+        for p in (ROOT / "docs" / "results").rglob("*")
+        if p.is_file() and p.suffix in {".md", ".json", ".csv", ".yaml"}
+    ]
+    assert files
+    found = [str(p.relative_to(ROOT)) for p in files if LOCAL_PATH.search(p.read_text())]
+    assert not found, f"local paths in {found[:5]} ({len(found)} files): write ROOT/..."
+
+
 def test_readme_has_the_promised_sections():
     text = README.read_text()
     for needle in ("pip install", "load_policy", "perturb=", "MapleTrainer", "@inproceedings"):

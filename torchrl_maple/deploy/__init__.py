@@ -1,4 +1,4 @@
-"""Deployment of trained policies: load, act, evaluate, export (issue 13)."""
+"""Deployment of trained policies: load, act, evaluate, export."""
 
 import torchrl_maple.deploy.baselines  # noqa: F401  (registers the baselines' readers)
 from torchrl_maple.deploy.export import OneStepPolicy as OneStepPolicy
