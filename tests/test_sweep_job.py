@@ -12,8 +12,15 @@ import time
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
-from torchrl_maple.cli.sweep_job import finished_summary, has_checkpoint, sweep_subdir
+from torchrl_maple.cli.sweep_job import (
+    finished_summary,
+    has_checkpoint,
+    refuse_to_overwrite,
+    sweep_subdir,
+)
+from torchrl_maple.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -59,6 +66,38 @@ def test_has_checkpoint(tmp_path):
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "world_model_training.pt").write_bytes(b"x")
     assert has_checkpoint(tmp_path)
+
+
+@pytest.mark.parametrize(
+    "name", ["checkpoints/checkpoint.pt", "checkpoints/world_model_training.pt", "world_model.pt"]
+)
+def test_a_plain_run_refuses_a_folder_with_an_earlier_runs_state(tmp_path, name):
+    cfg = OmegaConf.create({"algo": {"name": "bc"}, "seed": 0, "resume": False})
+    refuse_to_overwrite(cfg, tmp_path)  # an empty folder: a new run
+    (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+    (tmp_path / name).write_bytes(b"x")
+    with pytest.raises(ConfigError, match="unfinished run.*resume=true") as err:
+        refuse_to_overwrite(cfg, tmp_path)
+    assert err.value.key == "hydra.run.dir" and name in str(err.value)
+    _summary(tmp_path, status="finished", algo="bc", seed=0)
+    with pytest.raises(ConfigError, match="earlier, finished run"):
+        refuse_to_overwrite(cfg, tmp_path)
+    refuse_to_overwrite(OmegaConf.merge(cfg, {"resume": True}), tmp_path)  # continues it
+
+
+def test_the_cli_refuses_to_start_over_on_a_checkpoint(tmp_path):
+    """The restart of a plain command without resume=true: one line, exit 2, nothing written."""
+    (tmp_path / "checkpoints").mkdir()
+    checkpoint = tmp_path / "checkpoints" / "checkpoint.pt"
+    checkpoint.write_bytes(b"an earlier run's state")
+    cmd = [sys.executable, str(ROOT / "recipes" / "offline.py"), "algo=bc", "dataset=smoke"]
+    cmd += ["budget=smoke", "progress=false", f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1 and "resume=true" in lines[0] and "hydra.run.dir" in lines[0]
+    assert checkpoint.read_bytes() == b"an earlier run's state"
+    assert not (tmp_path / "summary.json").exists()
 
 
 # --------------------------------------------------------------------------- real multiruns

@@ -18,6 +18,10 @@ submitit_slurm`` or ``ray`` sends them to a cluster instead. What a job does on 
   written with other settings, naming them);
 * else it starts from the beginning. A summary marked ``stopped`` (NaN, an error) is not
   finished: the job runs again from its last checkpoint.
+
+A plain run (``hydra.run.dir=DIR``, no ``-m``) never overwrites another run's training state:
+into a folder that holds one it starts only with ``resume=true``
+(:func:`refuse_to_overwrite`), so a restarted command cannot silently throw hours away.
 """
 
 from __future__ import annotations
@@ -28,11 +32,17 @@ from pathlib import Path
 from omegaconf import DictConfig, open_dict
 
 from torchrl_maple.checkpoint import LATEST
-from torchrl_maple.errors import ResultsError
+from torchrl_maple.errors import ConfigError, ResultsError
 from torchrl_maple.summaries import read_json_object
 from torchrl_maple.world_model.resume import FILENAME as TRAINING_CHECKPOINT
 
-__all__ = ["SWEEP_RECIPES", "finished_summary", "prepare_sweep_job", "sweep_subdir"]
+__all__ = [
+    "SWEEP_RECIPES",
+    "finished_summary",
+    "prepare_sweep_job",
+    "refuse_to_overwrite",
+    "sweep_subdir",
+]
 
 SWEEP_RECIPES = ("maple", "offline")
 """The recipes whose multirun jobs skip when finished and resume when killed."""
@@ -103,3 +113,27 @@ def prepare_sweep_job(cfg: DictConfig, run_dir: str | Path) -> dict | None:
         with open_dict(cfg):
             cfg.resume = True
     return None
+
+
+def refuse_to_overwrite(cfg: DictConfig, run_dir: str | Path) -> None:
+    """Before a plain run of a :data:`SWEEP_RECIPES` recipe: a :class:`ConfigError` when
+    ``run_dir`` holds an earlier run's checkpoint or world model and ``resume`` is not set
+    (starting over there would overwrite it); nothing otherwise."""
+    if cfg.get("resume"):
+        return
+    found = [name for name in _CHECKPOINTS if (Path(run_dir) / name).is_file()]
+    if not found:
+        return
+    path = Path(run_dir) / "summary.json"
+    state = (
+        "finished"
+        if path.is_file() and finished_summary(run_dir, algo=str(cfg.algo.name), seed=int(cfg.seed))
+        else "unfinished"
+    )
+    raise ConfigError(
+        "hydra.run.dir",
+        str(run_dir),
+        f"holds {found[0]} of an earlier, {state} run; starting over would overwrite it",
+        "pass resume=true to continue that run, or give a new hydra.run.dir "
+        "(or delete the folder) to start another",
+    )
