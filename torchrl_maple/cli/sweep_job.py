@@ -94,9 +94,14 @@ def finished_summary(run_dir: str | Path, *, algo: str, seed: int) -> dict | Non
     return summary
 
 
+def checkpoints_in(run_dir: str | Path) -> list[str]:
+    """The training states (:data:`_CHECKPOINTS`) an earlier run left in ``run_dir``."""
+    return [name for name in _CHECKPOINTS if (Path(run_dir) / name).is_file()]
+
+
 def has_checkpoint(run_dir: str | Path) -> bool:
     """Whether a killed job left something to resume from in ``run_dir``."""
-    return any((Path(run_dir) / name).is_file() for name in _CHECKPOINTS)
+    return bool(checkpoints_in(run_dir))
 
 
 def prepare_sweep_job(cfg: DictConfig, run_dir: str | Path) -> dict | None:
@@ -121,15 +126,11 @@ def refuse_to_overwrite(cfg: DictConfig, run_dir: str | Path) -> None:
     (starting over there would overwrite it); nothing otherwise."""
     if cfg.get("resume"):
         return
-    found = [name for name in _CHECKPOINTS if (Path(run_dir) / name).is_file()]
+    found = checkpoints_in(run_dir)
     if not found:
         return
-    path = Path(run_dir) / "summary.json"
-    state = (
-        "finished"
-        if path.is_file() and finished_summary(run_dir, algo=str(cfg.algo.name), seed=int(cfg.seed))
-        else "unfinished"
-    )
+    finished = finished_summary(run_dir, algo=str(cfg.algo.name), seed=int(cfg.seed))
+    state = "unfinished" if finished is None else "finished"
     raise ConfigError(
         "hydra.run.dir",
         str(run_dir),
