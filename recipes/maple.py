@@ -33,7 +33,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_maple.baselines import benchmark_summary
 from torchrl_maple.baselines.summary import eval_protocol, write_stopped_summary
-from torchrl_maple.checkpoint import check_resume_dir, check_resume_has_checkpoint
+from torchrl_maple.checkpoint import check_resume_dir, check_run_folder
 from torchrl_maple.cli import (
     check_budget_run,
     make_dataset,
@@ -98,7 +98,7 @@ def main(cfg: DictConfig) -> dict:
         out / "world_model.pt",
     ]
     # before the dataset is read
-    check_resume_has_checkpoint(configs.settings.resume, out, resumable)
+    check_run_folder(configs.settings.resume, out, resumable)
     dataset = make_dataset(cfg.dataset, out)
     env_id = resolve_env_id(cfg, dataset)
     task, cfg = with_task(cfg, dataset, env_id)  # the run's config, H and lambda resolved once

@@ -36,7 +36,7 @@ from torchrl_maple.baselines import (
 )
 from torchrl_maple.baselines.hparams import check_hparams
 from torchrl_maple.baselines.summary import eval_protocol, write_stopped_summary
-from torchrl_maple.checkpoint import check_resume_dir, check_resume_has_checkpoint
+from torchrl_maple.checkpoint import check_resume_dir, check_run_folder
 from torchrl_maple.cli import (
     make_dataset,
     make_logger,
@@ -160,7 +160,7 @@ def main(cfg: DictConfig) -> dict:
     torch.set_num_threads(int(cfg.threads))
     out = Path(HydraConfig.get().runtime.output_dir)
     checkpoints = out / "checkpoints"
-    check_resume_has_checkpoint(cfg.resume, out, [checkpoints / "checkpoint.pt"])
+    check_run_folder(cfg.resume, out, [checkpoints / "checkpoint.pt"])
     t0 = time.perf_counter()
     dataset = make_dataset(cfg.dataset, out)
     env_id = resolve_env_id(cfg, dataset)

@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import logging
+import sys
 
 import pytest
 import torch
+from absl import logging as absl_logging  # rliable's dependency, imported by the report
 
 # Small tensors: one thread avoids two threads fighting over the CI machine's two cores.
 torch.set_num_threads(1)
+
+# absl's handler binds sys.stderr when absl is imported and, on close, closes that stream unless
+# it is the current sys.stderr. Hydra's logging set-up closes every handler, so a recipe run
+# in-process under capsys, after a test that imported rliable, closed pytest's own capture file
+# and every later test of the process failed. The interpreter's stderr is never closed.
+absl_logging.get_absl_handler().python_handler.stream = sys.__stderr__
 
 
 @pytest.fixture(scope="session")

@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import pytest
 import torch
 
-from torchrl_maple.checkpoint import FORMAT, CheckpointError, load_checkpoint, save_checkpoint
+from torchrl_maple.checkpoint import (
+    FORMAT,
+    CheckpointError,
+    check_run_folder,
+    load_checkpoint,
+    save_checkpoint,
+)
+from torchrl_maple.errors import ConfigError
 
 
 def test_round_trip_and_kind_check(tmp_path):
@@ -59,3 +67,37 @@ def test_legacy_behavior_checkpoints_still_load(tmp_path):
     torch.save(old, tmp_path / "checkpoint.pt")
     payload = load_checkpoint(tmp_path / "checkpoint.pt", "behavior_sac")
     assert payload["kind"] == "behavior_sac" and payload["step"] == 7
+
+
+@pytest.mark.parametrize(
+    "name", ["checkpoints/checkpoint.pt", "checkpoints/world_model_training.pt", "world_model.pt"]
+)
+def test_a_new_run_refuses_a_folder_with_an_earlier_runs_state(tmp_path, name):
+    candidates = [tmp_path / n for n in ("checkpoints/checkpoint.pt", name)]
+    check_run_folder(False, tmp_path, candidates)  # an empty folder: a new run
+    (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+    (tmp_path / name).write_bytes(b"x")
+    with pytest.raises(ConfigError, match="earlier, unfinished run.*resume=true") as err:
+        check_run_folder(False, tmp_path, candidates)
+    assert err.value.key == "hydra.run.dir" and name in str(err.value)
+    (tmp_path / "summary.json").write_text(json.dumps({"status": "stopped"}))
+    with pytest.raises(ConfigError, match="earlier, unfinished run"):
+        check_run_folder(False, tmp_path, candidates)
+    (tmp_path / "summary.json").write_text(json.dumps({"status": "finished", "algo": "bc"}))
+    with pytest.raises(ConfigError, match="earlier, finished run"):
+        check_run_folder(False, tmp_path, candidates)
+    check_run_folder(True, tmp_path, candidates)  # continues it
+
+
+def test_resume_needs_a_state_and_a_checkpoint_dir_elsewhere_is_guarded_too(tmp_path):
+    run_dir, elsewhere = tmp_path / "run", tmp_path / "shared" / "ck"
+    candidates = [elsewhere / "checkpoint.pt", run_dir / "world_model.pt"]
+    with pytest.raises(ConfigError, match="nothing to resume in .*checkpoint.pt") as err:
+        check_run_folder(True, run_dir, candidates)
+    assert err.value.key == "resume"
+    elsewhere.mkdir(parents=True)
+    (elsewhere / "checkpoint.pt").write_bytes(b"x")
+    with pytest.raises(ConfigError, match="earlier, unfinished run") as err:
+        check_run_folder(False, run_dir, candidates)
+    assert err.value.key == "checkpoint_dir" and str(elsewhere) in str(err.value)
+    check_run_folder(True, run_dir, candidates)

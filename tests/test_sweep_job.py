@@ -12,15 +12,12 @@ import time
 from pathlib import Path
 
 import pytest
-from omegaconf import OmegaConf
 
 from torchrl_maple.cli.sweep_job import (
     finished_summary,
     has_checkpoint,
-    refuse_to_overwrite,
     sweep_subdir,
 )
-from torchrl_maple.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -66,23 +63,6 @@ def test_has_checkpoint(tmp_path):
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "world_model_training.pt").write_bytes(b"x")
     assert has_checkpoint(tmp_path)
-
-
-@pytest.mark.parametrize(
-    "name", ["checkpoints/checkpoint.pt", "checkpoints/world_model_training.pt", "world_model.pt"]
-)
-def test_a_plain_run_refuses_a_folder_with_an_earlier_runs_state(tmp_path, name):
-    cfg = OmegaConf.create({"algo": {"name": "bc"}, "seed": 0, "resume": False})
-    refuse_to_overwrite(cfg, tmp_path)  # an empty folder: a new run
-    (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
-    (tmp_path / name).write_bytes(b"x")
-    with pytest.raises(ConfigError, match="unfinished run.*resume=true") as err:
-        refuse_to_overwrite(cfg, tmp_path)
-    assert err.value.key == "hydra.run.dir" and name in str(err.value)
-    _summary(tmp_path, status="finished", algo="bc", seed=0)
-    with pytest.raises(ConfigError, match="earlier, finished run"):
-        refuse_to_overwrite(cfg, tmp_path)
-    refuse_to_overwrite(OmegaConf.merge(cfg, {"resume": True}), tmp_path)  # continues it
 
 
 def test_the_cli_refuses_to_start_over_on_a_checkpoint(tmp_path):

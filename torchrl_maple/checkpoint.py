@@ -20,7 +20,8 @@ A trainer's latest checkpoint is ``LATEST`` in its checkpoint directory
 (:func:`latest_checkpoint`). Resuming is strict: :func:`check_resume_config` refuses a config
 that differs from the one the checkpoint was written with, except in ``RESUME_SAFE_KEYS``;
 :func:`check_resume_dir` checks a directory's checkpoint before any work and
-:func:`check_resume_has_checkpoint` refuses ``resume=true`` with nothing to resume.
+:func:`check_run_folder` refuses ``resume=true`` with nothing to resume, and a new run into
+a folder whose training state it would overwrite.
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
-from torchrl_maple.errors import CheckpointError, ConfigError
+from torchrl_maple.errors import CheckpointError, ConfigError, ResultsError
 from torchrl_maple.io import atomic_torch_save, load_torch_file, plain_data
+from torchrl_maple.summaries import read_json_object
 
 FORMAT = "torchrl_maple.checkpoint/1"
 LEGACY_FORMATS = {
@@ -49,7 +51,7 @@ __all__ = [
     "CheckpointError",
     "check_resume_config",
     "check_resume_dir",
-    "check_resume_has_checkpoint",
+    "check_run_folder",
     "config_diffs",
     "flatten_config",
     "latest_checkpoint",
@@ -193,18 +195,47 @@ def check_resume_dir(directory, config: Mapping, kind: str | None = None) -> int
     return epoch
 
 
-def check_resume_has_checkpoint(resume, run_dir, candidates) -> None:
-    """``resume=true`` needs something to resume: one of ``candidates`` (paths) must exist.
+def check_run_folder(resume, run_dir, candidates) -> None:
+    """A run and the folder it writes to agree, checked before any data is read.
+
+    ``candidates`` are the training states this run would write (its checkpoint, a world
+    model's training state, a trained world model). With ``resume=true`` one of them must
+    exist; without it none may: starting over would overwrite an earlier run's state.
 
     Raises:
-        ConfigError: naming the run directory, the files looked for and the fix.
+        ConfigError: naming the file (or the files looked for), whether the earlier run
+            finished (its ``summary.json``), and the fix.
     """
-    if not resume or any(os.path.isfile(p) for p in candidates):
+    found = [Path(p) for p in candidates if os.path.isfile(p)]
+    if resume and not found:
+        names = ", ".join(str(p) for p in candidates)
+        raise ConfigError(
+            "resume",
+            True,
+            f"nothing to resume in {run_dir}: none of {names} exists",
+            "pass hydra.run.dir=<the killed run's directory>, "
+            "or drop resume=true to start a new run",
+        )
+    if resume or not found:
         return
-    names = ", ".join(str(p) for p in candidates)
+    inside = Path(run_dir).resolve() in found[0].resolve().parents
+    state = "finished" if _finished(run_dir) else "unfinished"
     raise ConfigError(
-        "resume",
-        True,
-        f"nothing to resume in {run_dir}: none of {names} exists",
-        "pass hydra.run.dir=<the killed run's directory>, or drop resume=true to start a new run",
+        "hydra.run.dir" if inside else "checkpoint_dir",
+        str(run_dir if inside else found[0].parent),
+        f"holds {found[0]} of an earlier, {state} run; starting over would overwrite it",
+        "pass resume=true to continue that run, or give a new hydra.run.dir "
+        "(or delete the folder) to start another",
     )
+
+
+def _finished(run_dir) -> bool:
+    """Whether ``run_dir``'s ``summary.json`` says its run finished (unreadable: no)."""
+    path = Path(run_dir) / "summary.json"
+    try:
+        summary = read_json_object(path) if path.is_file() else {}
+    except ResultsError:
+        return False
+    status = summary.get("status")  # older summaries have none, but a resolved config
+    done = status == "finished" or (status is None and "resolved_config" in summary)
+    return done and not summary.get("stopped")

@@ -36,7 +36,6 @@ from torchrl_maple.cli.loggers import MissingExtraError, require_logger
 from torchrl_maple.cli.sweep_job import (
     SWEEP_RECIPES,
     prepare_sweep_job,
-    refuse_to_overwrite,
     sweep_subdir,
 )
 from torchrl_maple.console import tqdm_logging
@@ -83,22 +82,6 @@ def _sweep_job(config_name: str, cfg: DictConfig) -> dict | None:
     if config_name not in SWEEP_RECIPES or hydra_cfg.mode != RunMode.MULTIRUN:
         return None
     return prepare_sweep_job(cfg, hydra_cfg.runtime.output_dir)
-
-
-def _plain_run_checked(config_name: str, fn: Callable[[DictConfig], object]):
-    """``fn`` after, in a plain run of a sweepable recipe, the check that its folder holds no
-    earlier run's training state that starting over would overwrite
-    (:func:`~torchrl_maple.cli.sweep_job.refuse_to_overwrite`)."""
-    from hydra.core.hydra_config import HydraConfig
-    from hydra.types import RunMode
-
-    def run(cfg: DictConfig):
-        hydra_cfg = HydraConfig.get() if HydraConfig.initialized() else None
-        if config_name in SWEEP_RECIPES and hydra_cfg and hydra_cfg.mode == RunMode.RUN:
-            refuse_to_overwrite(cfg, hydra_cfg.runtime.output_dir)
-        return fn(cfg)
-
-    return run
 
 
 def _check_start_up(cfg: DictConfig) -> None:
@@ -196,7 +179,7 @@ def recipe(
                 finished = _sweep_job(config_name, cfg)
                 if finished is not None:
                     return finished
-                return user_errors(_checked(_plain_run_checked(config_name, fn)))(cfg)
+                return user_errors(_checked(fn))(cfg)
 
         _EXTRA_GROUPS[:] = list(extra_groups)
         hydra_main = hydra.main(version_base=None, config_path=config_dir, config_name=config_name)(

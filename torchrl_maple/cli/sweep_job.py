@@ -21,7 +21,8 @@ submitit_slurm`` or ``ray`` sends them to a cluster instead. What a job does on 
 
 A plain run (``hydra.run.dir=DIR``, no ``-m``) never overwrites another run's training state:
 into a folder that holds one it starts only with ``resume=true``
-(:func:`refuse_to_overwrite`), so a restarted command cannot silently throw hours away.
+(:func:`torchrl_maple.checkpoint.check_run_folder`, which the recipes call with the files they
+would write), so a restarted command cannot silently throw hours away.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from pathlib import Path
 from omegaconf import DictConfig, open_dict
 
 from torchrl_maple.checkpoint import LATEST
-from torchrl_maple.errors import ConfigError, ResultsError
+from torchrl_maple.errors import ResultsError
 from torchrl_maple.summaries import read_json_object
 from torchrl_maple.world_model.resume import FILENAME as TRAINING_CHECKPOINT
 
@@ -40,7 +41,6 @@ __all__ = [
     "SWEEP_RECIPES",
     "finished_summary",
     "prepare_sweep_job",
-    "refuse_to_overwrite",
     "sweep_subdir",
 ]
 
@@ -94,14 +94,9 @@ def finished_summary(run_dir: str | Path, *, algo: str, seed: int) -> dict | Non
     return summary
 
 
-def checkpoints_in(run_dir: str | Path) -> list[str]:
-    """The training states (:data:`_CHECKPOINTS`) an earlier run left in ``run_dir``."""
-    return [name for name in _CHECKPOINTS if (Path(run_dir) / name).is_file()]
-
-
 def has_checkpoint(run_dir: str | Path) -> bool:
-    """Whether a killed job left something to resume from in ``run_dir``."""
-    return bool(checkpoints_in(run_dir))
+    """Whether a killed job left something to resume from in ``run_dir`` (:data:`_CHECKPOINTS`)."""
+    return any((Path(run_dir) / name).is_file() for name in _CHECKPOINTS)
 
 
 def prepare_sweep_job(cfg: DictConfig, run_dir: str | Path) -> dict | None:
@@ -118,23 +113,3 @@ def prepare_sweep_job(cfg: DictConfig, run_dir: str | Path) -> dict | None:
         with open_dict(cfg):
             cfg.resume = True
     return None
-
-
-def refuse_to_overwrite(cfg: DictConfig, run_dir: str | Path) -> None:
-    """Before a plain run of a :data:`SWEEP_RECIPES` recipe: a :class:`ConfigError` when
-    ``run_dir`` holds an earlier run's checkpoint or world model and ``resume`` is not set
-    (starting over there would overwrite it); nothing otherwise."""
-    if cfg.get("resume"):
-        return
-    found = checkpoints_in(run_dir)
-    if not found:
-        return
-    finished = finished_summary(run_dir, algo=str(cfg.algo.name), seed=int(cfg.seed))
-    state = "unfinished" if finished is None else "finished"
-    raise ConfigError(
-        "hydra.run.dir",
-        str(run_dir),
-        f"holds {found[0]} of an earlier, {state} run; starting over would overwrite it",
-        "pass resume=true to continue that run, or give a new hydra.run.dir "
-        "(or delete the folder) to start another",
-    )
