@@ -445,8 +445,8 @@ def main(argv=None) -> int:
         parser.error("--episodes must be at least 2")
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # one line per deployment
-    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
-    result = build(find_runs(args.root, tasks), args)
+    chosen = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
+    result = build(find_runs(args.root, chosen), args)
     verdicts = claims(result)
     args.out.mkdir(parents=True, exist_ok=True)
     tasks = sorted({c["task"] for c in result["cells"]})
