@@ -235,6 +235,16 @@ def run_penalty_coef(run_dir: Path) -> float | None:
     return json.loads(summary.read_text()).get("penalty_coef")
 
 
+def run_world_model(run_dir, given=None, configured=None) -> str | None:
+    """The world model to judge a run's policy with: ``given`` (``--world-model``), else the one
+    the run was configured with (``world_model.path``), else the one it trained and wrote into
+    its own folder (``RUN_DIR/world_model.pt``); ``None`` when there is none."""
+    if given or configured:
+        return str(given or configured)
+    own = Path(run_dir) / "world_model.pt"
+    return str(own) if own.is_file() else None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir")
@@ -258,7 +268,8 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     policy = load_policy(args.run_dir)
-    model_path = args.world_model or policy.spec.extra.get("world_model")
+    configured = policy.spec.extra.get("world_model")
+    model_path = run_world_model(args.run_dir, args.world_model, configured)
     penalty_coef = args.penalty_coef
     if penalty_coef is None:
         penalty_coef = run_penalty_coef(args.run_dir)

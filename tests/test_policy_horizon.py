@@ -159,3 +159,12 @@ def test_the_one_step_gap_matches_a_hand_step():
         ConstantPolicy(6, 0.2), env, StandStillModel(), starts, data_actions, penalty_coef=1.0
     )
     assert wide["policy_action"]["penalty_covers_error_fraction"] == 1.0
+
+
+def test_the_world_model_is_the_given_then_the_configured_then_the_runs_own(tmp_path):
+    pick = policy_horizon.run_world_model
+    assert pick(tmp_path) is None  # a run without one: the model's sections are left out
+    (tmp_path / "world_model.pt").write_bytes(b"x")  # trained and written by the run itself
+    assert pick(tmp_path) == str(tmp_path / "world_model.pt")
+    assert pick(tmp_path, configured="/m/configured.pt") == "/m/configured.pt"
+    assert pick(tmp_path, "/m/given.pt", "/m/configured.pt") == "/m/given.pt"
