@@ -100,4 +100,5 @@ def test_resume_needs_a_state_and_a_checkpoint_dir_elsewhere_is_guarded_too(tmp_
     with pytest.raises(ConfigError, match="earlier, unfinished run") as err:
         check_run_folder(False, run_dir, candidates)
     assert err.value.key == "checkpoint_dir" and str(elsewhere) in str(err.value)
+    assert "give a new checkpoint_dir" in str(err.value)
     check_run_folder(True, run_dir, candidates)

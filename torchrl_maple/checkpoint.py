@@ -219,12 +219,13 @@ def check_run_folder(resume, run_dir, candidates) -> None:
     if resume or not found:
         return
     inside = Path(run_dir).resolve() in found[0].resolve().parents
+    key = "hydra.run.dir" if inside else "checkpoint_dir"
     state = "finished" if _finished(run_dir) else "unfinished"
     raise ConfigError(
-        "hydra.run.dir" if inside else "checkpoint_dir",
+        key,
         str(run_dir if inside else found[0].parent),
         f"holds {found[0]} of an earlier, {state} run; starting over would overwrite it",
-        "pass resume=true to continue that run, or give a new hydra.run.dir "
+        f"pass resume=true to continue that run, or give a new {key} "
         "(or delete the folder) to start another",
     )
 
