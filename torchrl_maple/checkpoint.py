@@ -32,7 +32,7 @@ from pathlib import Path
 
 from torchrl_maple.errors import CheckpointError, ConfigError, ResultsError
 from torchrl_maple.io import atomic_torch_save, load_torch_file, plain_data
-from torchrl_maple.summaries import read_json_object
+from torchrl_maple.summaries import read_json_object, recipe_finished
 
 FORMAT = "torchrl_maple.checkpoint/1"
 LEGACY_FORMATS = {
@@ -234,9 +234,6 @@ def _finished(run_dir) -> bool:
     """Whether ``run_dir``'s ``summary.json`` says its run finished (unreadable: no)."""
     path = Path(run_dir) / "summary.json"
     try:
-        summary = read_json_object(path) if path.is_file() else {}
+        return path.is_file() and recipe_finished(read_json_object(path))
     except ResultsError:
         return False
-    status = summary.get("status")  # older summaries have none, but a resolved config
-    done = status == "finished" or (status is None and "resolved_config" in summary)
-    return done and not summary.get("stopped")

@@ -208,6 +208,15 @@ def _content(summary: dict) -> dict:
     return {k: v for k, v in summary.items() if k != "_path"}
 
 
+def recipe_finished(summary: dict) -> bool:
+    """Whether a run's summary is the one its recipe wrote at the end: ``status: finished``
+    (older summaries have no status, but a ``resolved_config``), not marked ``stopped``; the
+    trainer's own summary, written before the recipe finished the run, is not."""
+    status = summary.get("status")
+    done = status == "finished" or (status is None and "resolved_config" in summary)
+    return done and not summary.get("stopped")
+
+
 def summary_finished(path: str | os.PathLike) -> bool:
     """Whether ``path`` is a finished run's summary: it exists, reads as a JSON object and is
     not marked stopped (a damaged or stopped one means: run the job again)."""
@@ -395,6 +404,7 @@ __all__ = [
     "read_evaluation",
     "read_json_object",
     "read_summary",
+    "recipe_finished",
     "run_key",
     "summary_finished",
 ]

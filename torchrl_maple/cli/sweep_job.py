@@ -34,7 +34,7 @@ from omegaconf import DictConfig, open_dict
 
 from torchrl_maple.checkpoint import LATEST
 from torchrl_maple.errors import ResultsError
-from torchrl_maple.summaries import read_json_object
+from torchrl_maple.summaries import read_json_object, recipe_finished
 from torchrl_maple.world_model.resume import FILENAME as TRAINING_CHECKPOINT
 
 __all__ = [
@@ -80,10 +80,7 @@ def finished_summary(run_dir: str | Path, *, algo: str, seed: int) -> dict | Non
     except ResultsError as err:
         log.warning("%s; running this job again", err)
         return None
-    if summary.get("stopped"):
-        return None
-    status = summary.get("status")  # the recipes' own mark; older summaries have none
-    if status != "finished" and not (status is None and "resolved_config" in summary):
+    if not recipe_finished(summary):
         return None
     if summary.get("algo") != algo or summary.get("seed") != seed:
         log.warning(
