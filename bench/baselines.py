@@ -35,9 +35,12 @@ import torch
 from tensordict import TensorDict
 
 from torchrl_maple import keys as K
+from torchrl_maple.algorithms import MODEL_FREE, algorithm_names
 from torchrl_maple.baselines import make_baseline
 from torchrl_maple.baselines.trainer import BATCH_KEYS, GroupedLoss, summed_losses
 from torchrl_maple.data import make_transition_buffer
+from torchrl_maple.errors import MapleError
+from torchrl_maple.ranges import comma_names
 
 PHASES = ("sampling", "forward", "backward", "optimizer", "target")
 
@@ -80,6 +83,10 @@ def _timed_step(opt, split: dict, clock, compute, *args, grad_norm: bool = False
     t3 = clock()
     for phase, dt in zip(("forward", "backward", "optimizer"), (t1 - t0, t2 - t1, t3 - t2)):
         split[phase] = split.get(phase, 0.0) + dt
+
+
+PATHS = ("reference", "lean")
+"""The update before the lean path (``reference``) and the one ``BaselineTrainer`` runs."""
 
 
 def bench_one(name: str, path: str, data: TensorDict, updates: int, warmup: int) -> dict:
@@ -146,17 +153,22 @@ def main(argv: list[str] | None = None) -> dict:
     if args.updates < 1 or args.warmup < 0:
         print("error: --updates must be >= 1 and --warmup >= 0", file=sys.stderr)
         raise SystemExit(2)
+    try:
+        algos = comma_names("--algos", args.algos, algorithm_names(MODEL_FREE))
+        paths = comma_names("--paths", args.paths, PATHS)
+        if args.dataset:
+            from torchrl_maple.data import read_d4rl
+
+            data = read_d4rl(args.dataset).data
+        else:
+            data = synthetic_data()
+    except MapleError as err:  # a bad name or dataset: one line, before any update
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # stdout: the JSON alone
-    if args.dataset:
-        from torchrl_maple.data import read_d4rl
-
-        data = read_d4rl(args.dataset).data
-    else:
-        data = synthetic_data()
     out = {"threads": torch.get_num_threads(), "updates": args.updates, "results": {}}
-    for name in args.algos.split(","):
-        paths = args.paths.split(",")
+    for name in algos:
         res = {p: bench_one(name, p, data, args.updates, args.warmup) for p in paths}
         if "reference" in res and "lean" in res:
             res["lean_over_reference"] = round(

@@ -37,12 +37,17 @@ from tensordict.nn import TensorDictModule
 
 from torchrl_maple import keys as K
 from torchrl_maple.data import read_d4rl
-from torchrl_maple.errors import MapleError
+from torchrl_maple.data.checks import check_dataset_env, check_env_id
+from torchrl_maple.errors import ConfigError, MapleError
 from torchrl_maple.evaluation import evaluate, gym_env_factory
 from torchrl_maple.io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from torchrl_maple.ranges import comma_names, int_list
 
 ROOT = Path(__file__).resolve().parents[1]
 EVAL_SEED = 10_000
+ALGOS = ("iql", "td3bc", "bc", "cql")
+"""The baselines both libraries run (``d3rlpy_config``)."""
+LIB_NAMES = {"ours": "this project", "d3rlpy": "d3rlpy"}
 
 
 def our_hparams(algo: str, task: str | None) -> dict:
@@ -51,9 +56,73 @@ def our_hparams(algo: str, task: str | None) -> dict:
     from omegaconf import OmegaConf
 
     overrides = [f"algo={algo}"] + ([f"task={task}"] if task else [])
-    with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
-        cfg = compose("offline", overrides=overrides)
+    try:
+        with initialize_config_dir(str(ROOT / "recipes" / "config"), version_base=None):
+            cfg = compose("offline", overrides=overrides)
+    except Exception as err:  # hydra's MissingConfigException, ConfigCompositionException
+        raise ConfigError(
+            "--task",
+            task,
+            f"recipes/offline.py does not compose with it ({type(err).__name__})",
+            f"pass one of {', '.join(known_tasks())}, or leave --task out",
+        ) from None
     return OmegaConf.to_container(cfg.algo.hparams, resolve=True)
+
+
+def known_tasks() -> list[str]:
+    """The task files of the recipes (``recipes/config/task/<task>.yaml``)."""
+    return sorted(f.stem for f in (ROOT / "recipes" / "config" / "task").glob("*.yaml"))
+
+
+def check_arguments(args) -> tuple[list[str], list[str], list[int]]:
+    """Every argument checked before any work (the dataset read, a run): the algorithms, the
+    libraries, the seeds, the counts, the task's settings and d3rlpy's install. Returns the
+    algorithms, the libraries and the seeds; raises :class:`ConfigError` naming the flag."""
+    if args.updates < 1 or args.eval_every < 1 or args.updates % args.eval_every:
+        raise ConfigError(
+            "--updates",
+            args.updates,
+            f"must be a positive multiple of --eval-every ({args.eval_every})",
+            "e.g. --updates 20000 --eval-every 5000",
+        )
+    if not 1 <= args.episodes <= 1000:
+        raise ConfigError("--episodes", args.episodes, "must be in [1, 1000]", "e.g. --episodes 10")
+    if args.cost_updates < 0 or (args.cost_only and args.cost_updates < 1):
+        raise ConfigError(
+            "--cost-updates",
+            args.cost_updates,
+            "must be >= 1 with --cost-only (and never negative)",
+            "e.g. --cost-updates 200",
+        )
+    algos = comma_names("--algos", args.algos, ALGOS)
+    libs = [] if args.cost_only else comma_names("--libs", args.libs, tuple(LIB_NAMES))
+    try:
+        seeds = [int(s) for s in args.seeds.split(",")]
+    except ValueError:
+        raise ConfigError(
+            "--seeds", args.seeds, "must be comma-separated integers", "e.g. --seeds 0,1"
+        ) from None
+    int_list("--seeds", seeds, example="e.g. --seeds 0,1")
+    if not Path(args.dataset).is_file():
+        raise ConfigError(
+            "--dataset", args.dataset, "no such file", "pass a D4RL-format .hdf5 file"
+        )
+    if args.env is not None:
+        check_env_id("--env", args.env)
+    if "ours" in libs or args.cost_updates:
+        for algo in algos:
+            our_hparams(algo, args.task)
+    if "d3rlpy" in libs or args.cost_updates:
+        try:
+            import d3rlpy  # noqa: F401
+        except ImportError:
+            raise ConfigError(
+                "--libs",
+                args.libs,
+                "d3rlpy is not installed (an optional bench dependency)",
+                "pip install -e .[bench] (docs/baselines.md), or pass --libs ours",
+            ) from None
+    return algos, libs, seeds
 
 
 def run_ours(ds, algo: str, seed: int, args) -> dict:
@@ -214,12 +283,12 @@ def run_d3rlpy(ds, algo: str, seed: int, args) -> dict:
     if args.resume and progress_file.is_file():
         progress = json.loads(progress_file.read_text())
         if progress.get("config") != config:
-            print(
-                f"error: {progress_file} was written by another run (dataset, seed, updates or"
-                " evaluation differ); resume with that run's arguments or use another --out",
-                file=sys.stderr,
+            raise ConfigError(
+                "--resume",
+                str(progress_file),
+                "written by another run (dataset, seed, updates or evaluation differ)",
+                "resume with that run's arguments or use another --out",
             )
-            raise SystemExit(2)
     done = int(progress["epoch"])
     model = d3rlpy_config(algo, d3rlpy).create(device="cpu:0")
     dataset = d3rlpy_dataset(ds, d3rlpy)
@@ -390,9 +459,6 @@ def finished_runs(path: Path, updates: int) -> list[dict]:
     return [r for r in json.loads(path.read_text())["results"] if r["updates"] == updates]
 
 
-LIB_NAMES = {"ours": "this project", "d3rlpy": "d3rlpy"}
-
-
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--dataset", required=True)
@@ -413,17 +479,20 @@ def main(argv: list[str] | None = None) -> dict:
         help="keep DIR/results.json's finished runs; continue killed ones from their last eval",
     )
     args = p.parse_args(argv)
-    if args.updates < 1 or args.eval_every < 1 or args.updates % args.eval_every:
-        print("error: --updates must be a positive multiple of --eval-every", file=sys.stderr)
-        raise SystemExit(2)
-    if not Path(args.dataset).is_file():
-        print(f"error: --dataset {args.dataset}: no such file", file=sys.stderr)
-        raise SystemExit(2)
+    try:
+        return _main(args)
+    except MapleError as err:  # a bad argument or file, a checkpoint of another run: one line
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def _main(args) -> dict:
+    algos, libs, seeds = check_arguments(args)
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # stdout: the JSON alone
     ds = read_d4rl(args.dataset)
     args.env = args.env or ds.env_id
-    algos, libs = args.algos.split(","), [] if args.cost_only else args.libs.split(",")
+    check_dataset_env(ds, args.env, allow_env_mismatch=True)
     runner = {"ours": run_ours, "d3rlpy": run_d3rlpy}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -431,14 +500,10 @@ def main(argv: list[str] | None = None) -> dict:
     done = {(r["algo"], r["lib"], r["seed"]) for r in results}
     for algo in algos:
         for lib in libs:
-            for seed in (int(s) for s in args.seeds.split(",")):
+            for seed in seeds:
                 if (algo, lib, seed) in done:
                     continue
-                try:
-                    res = runner[lib](ds, algo, seed, args)
-                except MapleError as err:  # e.g. a checkpoint of another run under --resume
-                    print(f"error: {err}", file=sys.stderr)
-                    raise SystemExit(2) from None
+                res = runner[lib](ds, algo, seed, args)
                 results.append(
                     {"algo": algo, "lib": lib, "seed": seed, **res, "updates": args.updates}
                 )

@@ -42,3 +42,18 @@ def test_bad_counts_exit_2(argv, capsys):
     with pytest.raises(SystemExit) as exc:
         bench.main(argv)
     assert exc.value.code == 2 and "--updates" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv, flag",
+    [
+        (["--algos", "sac"], "--algos"),
+        (["--paths", "fast"], "--paths"),
+        (["--algos", "bc,bc"], "--algos"),
+    ],
+)
+def test_bad_names_exit_2_before_any_update(argv, flag, capsys):
+    with pytest.raises(SystemExit) as exc:
+        bench.main(["--updates", "1", *argv])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.startswith(f"error: {flag}=") and err.count("\n") == 1

@@ -136,6 +136,12 @@ def name_list(key: str, value, choices: Sequence[str] | None = None, example: st
     return list(value)
 
 
+def comma_names(flag: str, value: str, choices: Sequence[str]) -> list[str]:
+    """A command line's comma-separated names (``--algos iql,bc``), each of ``choices`` once."""
+    names = [n.strip() for n in str(value).split(",")]
+    return name_list(flag, names, choices, f"a comma-separated subset of {','.join(choices)}")
+
+
 def _no_repeats(key: str, value, unique: bool) -> None:
     seen = [v for i, v in enumerate(value) if v in list(value)[:i]]
     if unique and seen:
