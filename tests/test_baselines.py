@@ -15,6 +15,7 @@ from torchrl_maple.baselines import (
     OfflineConfig,
     make_baseline,
 )
+from torchrl_maple.errors import ConfigError
 
 SMALL = {
     "iql": {"hidden": [32, 32]},
@@ -112,6 +113,36 @@ def test_unknown_baseline_and_hyper_parameter_raise():
         make_baseline("awac", 4, 1)
     with pytest.raises(ValueError, match="expectile"):
         make_baseline("td3bc", 4, 1, hparams={"expectile": 0.9})
+
+
+@pytest.mark.parametrize(
+    "name, kwargs, key",
+    [
+        ("iql", {"hparams": {"expectile": 1.5}}, "hparams.expectile"),
+        ("iql", {"hparams": {"hidden": []}}, "hparams.hidden"),
+        ("cql", {"hparams": {"num_random": 0}}, "hparams.num_random"),
+        ("td3bc", {"hparams": {"policy_freq": 0}}, "hparams.policy_freq"),
+        ("td3bc", {"hparams": {"alpha": float("nan")}}, "hparams.alpha"),
+        ("bc", {"hparams": {"actor_lr": -1e-3}}, "hparams.actor_lr"),
+        ("iql", {"hparams": {"temperature": "3"}}, "hparams.temperature"),
+        ("iql", {"hparams": [("tau", 0.1)]}, "hparams"),
+        ("bc", {"action_bounds": (1.0, -1.0)}, "action_bounds"),
+        ("bc", {"action_bounds": (float("-inf"), 1.0)}, "action_bounds"),
+        ("bc", {"action_bounds": None}, "action_bounds"),
+    ],
+)
+def test_bad_settings_raise_the_package_error_naming_them(name, kwargs, key):
+    """``make_baseline`` checks its hyper-parameters (as the recipe does) and its sizes before
+    any network is built: the package's error, naming the entry."""
+    with pytest.raises(ConfigError) as err:
+        make_baseline(name, 4, 1, **kwargs)
+    assert str(err.value).startswith(f"{key}=")
+
+
+@pytest.mark.parametrize("dims", [(0, 1), (4, -1), (4.5, 1), (True, 1)])
+def test_bad_dimensions_raise(dims):
+    with pytest.raises(ConfigError, match="_dim="):
+        make_baseline("bc", *dims)
 
 
 @pytest.fixture(scope="module")

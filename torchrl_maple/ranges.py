@@ -63,9 +63,14 @@ def check_interval(name: str, bounds) -> tuple[float, float] | None:
     """``bounds`` is ``None`` or ``(low, high)`` with ``low < high`` (no NaN); returns floats."""
     if bounds is None:
         return None
-    low, high = (float(b) for b in bounds)
+    try:
+        low, high = (float(b) for b in bounds)
+    except (TypeError, ValueError):
+        low = high = math.nan
     if not low < high:  # also NaN
-        raise ValueError(f"{name} must be (low, high) with low < high, got {bounds}")
+        raise ConfigError(
+            name, bounds, "must be (low, high) with low < high", f"e.g. {name}=(-1.0, 1.0)"
+        )
     return low, high
 
 

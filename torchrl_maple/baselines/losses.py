@@ -20,6 +20,7 @@ per-task values of the references: ``recipes/config/baseline/<algo>/<task>.yaml`
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -30,7 +31,7 @@ from torchrl.objectives import BCLoss, CQLLoss, IQLLoss, SoftUpdate, TD3BCLoss
 
 from torchrl_maple.algorithms import MODEL_FREE, algorithm_names, get_algorithm
 from torchrl_maple.baselines.cql_loss import CQLHLoss
-from torchrl_maple.baselines.hparams import CHOICES
+from torchrl_maple.baselines.hparams import CHOICES, check_hparams
 from torchrl_maple.baselines.networks import (
     action_spec,
     make_cql_actor,
@@ -39,7 +40,8 @@ from torchrl_maple.baselines.networks import (
     make_qvalue,
     make_value,
 )
-from torchrl_maple.ranges import one_of
+from torchrl_maple.errors import ArgumentTypeError, ConfigError, UnknownNameError
+from torchrl_maple.ranges import check_interval, one_of, positive_int
 
 
 class _RegisteredDefaults(Mapping):
@@ -214,15 +216,38 @@ def _params(td_params) -> list[torch.nn.Parameter]:
 
 
 def _hparams(name: str, overrides: dict | None) -> dict:
+    """The defaults of baseline ``name`` updated by ``overrides``, each checked
+    (:func:`~torchrl_maple.baselines.hparams.check_hparams`: a name the baseline lacks, a
+    value of the wrong type or range is a ``ConfigError``)."""
     names = algorithm_names(MODEL_FREE)
     if name not in names:
-        raise ValueError(f"unknown baseline {name!r}; choose one of {names}")
+        raise UnknownNameError(
+            "name", name, f"unknown baseline; choose one of {list(names)}", f"pass {names[0]!r}"
+        )
     hp = get_algorithm(name).default_hparams()
-    unknown = set(overrides or {}) - set(hp)
-    if unknown:
-        raise ValueError(f"unknown {name} hyper-parameters {sorted(unknown)}; known: {sorted(hp)}")
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise ArgumentTypeError(
+            "hparams", overrides, "must be a mapping of names to values", "e.g. {'tau': 0.005}"
+        )
+    check_hparams(name, overrides or {}, prefix="hparams", defaults=hp)
     hp.update(overrides or {})
     return hp
+
+
+def _check_sizes(obs_dim, action_dim, action_bounds) -> tuple[float, float]:
+    """Positive dimensions and finite action bounds ``low < high``; returns the bounds."""
+    positive_int("obs_dim", obs_dim, maximum=1_000_000)
+    positive_int("action_dim", action_dim, maximum=1_000_000)
+    bounds = None if action_bounds is None else check_interval("action_bounds", action_bounds)
+    low, high = bounds or (math.nan, math.nan)
+    if not (math.isfinite(low) and math.isfinite(high)):
+        raise ConfigError(
+            "action_bounds",
+            action_bounds,
+            "must be finite (the actor squashes into them)",
+            "pass the env's action bounds, e.g. (-1.0, 1.0)",
+        )
+    return low, high
 
 
 def make_baseline(
@@ -254,7 +279,7 @@ def make_baseline(
         (['actor', 'qvalue'], 2)
     """
     hp = _hparams(name, hparams)
-    low, high = float(action_bounds[0]), float(action_bounds[1])
+    low, high = _check_sizes(obs_dim, action_dim, action_bounds)
     norm = dict(obs_mean=obs_mean, obs_std=obs_std)
     builder = get_algorithm(name).build_function()  # the registry's entry
     if seed is not None:
