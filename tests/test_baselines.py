@@ -270,3 +270,30 @@ def test_iql_actor_lr_follows_a_cosine_over_the_run(pendulum_medium):
     trainer.train()
     lrs = [g["lr"] for g in trainer.optimizer.param_groups]  # actor, qvalue, value
     assert lrs[0] == pytest.approx(0.0, abs=1e-12) and lrs[1] == lrs[2] == 3e-4
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"obs_dim": 5}, r"\[observations\]: dimension 4 does not fit the bc networks"),
+        ({"action_dim": 2}, r"\[actions\]: dimension 1 does not fit the bc networks"),
+        ({"env": "Hopper-v5"}, r"\[observations\]: dimension 4 does not match env"),
+        ({"env": "NoSuchEnv-v0"}, r"^env_id='NoSuchEnv-v0'"),
+        ({"config": {"updates": 10}}, r"^config='dict': must be of type OfflineConfig"),
+    ],
+)
+def test_trainer_refuses_inputs_that_do_not_fit(pendulum_medium, change, match):
+    """A baseline built for other sizes, an env the data was not collected in, or a config of
+    the wrong type: the package's error, before any update."""
+    from torchrl_maple.errors import MapleError
+
+    b = make_baseline(
+        "bc",
+        change.get("obs_dim", 4),
+        change.get("action_dim", 1),
+        action_bounds=(-3.0, 3.0),
+        hparams=SMALL["bc"],
+    )
+    cfg = change.get("config", OfflineConfig(updates=10, eval_every=10, eval_episodes=1))
+    with pytest.raises(MapleError, match=match):
+        BaselineTrainer(pendulum_medium, b, cfg, change.get("env", ENV), progress=False)

@@ -203,6 +203,10 @@ class Baseline:
     """Per group, the loss's method computing only that group's terms (TD3+BC: ``actor_loss``,
     ``qvalue_loss``), so that a group not due at a step is not computed at all."""
     step_order: tuple[str, ...] = ()
+    obs_dim: int | None = None
+    """The observation size the networks read (set by :func:`make_baseline`)."""
+    action_dim: int | None = None
+    """The action size the networks read and write (set by :func:`make_baseline`)."""
     """Groups stepped in turn within an update, each on its own loss, backward and optimiser
     step, so that a later group reads the parameters an earlier one has just stepped (TD3+BC:
     ``("qvalue", "actor")``, the actor's loss against the updated critic, as in Fujimoto & Gu's
@@ -289,6 +293,7 @@ def make_baseline(
         impl = {"_vmap": vmap, "_lean": lean}
         baseline = builder(obs_dim, action_dim, low, high, norm, {**hp, **impl})
     baseline.hparams = hp
+    baseline.obs_dim, baseline.action_dim = int(obs_dim), int(action_dim)
     return baseline
 
 

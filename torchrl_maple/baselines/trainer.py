@@ -29,7 +29,8 @@ from torchrl_maple.baselines.budget import maple_schedule
 from torchrl_maple.baselines.losses import Baseline
 from torchrl_maple.baselines.rewards import normalized_rewards, reward_scale
 from torchrl_maple.data import OfflineDataset, dataset_reference, make_transition_buffer
-from torchrl_maple.errors import ConfigError
+from torchrl_maple.data.checks import check_dataset_env, check_env_id
+from torchrl_maple.errors import ArgumentTypeError, ConfigError, DatasetError
 from torchrl_maple.evaluation import gym_env_factory
 from torchrl_maple.ranges import positive_int
 from torchrl_maple.trainers import Checkpointing, Evaluation, LogMetrics, OfflineTrainer
@@ -210,6 +211,39 @@ class SequentialOptimizationStepper(OptimizationStepper):
         return losses
 
 
+def check_baseline_inputs(dataset, baseline, config, env_id) -> None:
+    """What :class:`BaselineTrainer` is given, checked before any work: the types, the data's
+    sizes against the baseline's networks, and the data against the env it is deployed in
+    (sizes and action bounds; :func:`~torchrl_maple.data.checks.check_dataset_env`)."""
+    for name, value, kind in (
+        ("dataset", dataset, OfflineDataset),
+        ("baseline", baseline, Baseline),
+        ("config", config, OfflineConfig),
+    ):
+        if not isinstance(value, kind):
+            raise ArgumentTypeError(
+                name,
+                type(value).__name__,
+                f"must be of type {kind.__name__}",
+                f"pass an instance of {kind.__name__}",
+            )
+    where = dataset.path or "dataset"
+    for key, got, want in (
+        ("observations", dataset.observation_dim, baseline.obs_dim),
+        ("actions", dataset.action_dim, baseline.action_dim),
+    ):
+        if want is not None and got != want:
+            raise DatasetError(
+                where,
+                key,
+                f"dimension {got} does not fit the {baseline.name} networks (built for {want})",
+                "build the baseline with make_baseline(name, dataset.observation_dim, "
+                "dataset.action_dim, ...)",
+            )
+    check_env_id("env_id", env_id, optional=False)
+    check_dataset_env(dataset, env_id, allow_env_mismatch=True)
+
+
 class BaselineTrainer(OfflineTrainer):
     """Train a :class:`Baseline` on ``dataset`` for ``config.updates`` gradient steps.
 
@@ -239,6 +273,7 @@ class BaselineTrainer(OfflineTrainer):
         progress: bool = True,
         run_config: dict | None = None,
     ):
+        check_baseline_inputs(dataset, baseline, config, env_id)
         self.kind = baseline.name
         self.config, self.baseline, self.env_id = config, baseline, env_id
         sched = maple_schedule(config.updates, config.eval_every, config.eval_every)
