@@ -16,9 +16,12 @@ algorithms with the settings of its reproduction scripts (``d3rlpy_config``). On
 and prints the table; ``--cost-updates N`` adds each side's process-time ms per bare update
 (ours: ``bench/baselines.py``'s lean path; d3rlpy: ``update`` on sampled batches) and the ratio.
 
-``--resume`` keeps ``DIR/results.json``'s finished runs and continues a killed run from its last
+``--resume`` keeps the finished runs in ``DIR`` and continues a killed run from its last
 evaluation: ours from its checkpoint (``BaselineTrainer``: weights, optimiser, RNG, curve),
-d3rlpy's from its saved weights and optimiser states (``run_d3rlpy``).
+d3rlpy's from its saved weights and optimiser states (``run_d3rlpy``). Each run writes its entry
+to ``DIR/<lib>_<algo>_<seed>/result.json`` as it ends, so two processes may share ``DIR`` with
+``--resume``, one per library on its own core, and the one that ends last writes the table of
+both (``--libs ours`` and ``--libs d3rlpy`` side by side).
 """
 
 from __future__ import annotations
@@ -459,6 +462,32 @@ def finished_runs(path: Path, updates: int) -> list[dict]:
     return [r for r in json.loads(path.read_text())["results"] if r["updates"] == updates]
 
 
+RUN_RESULT = "result.json"
+"""Each finished run's entry, in its own folder (``OUT/<lib>_<algo>_<seed>/result.json``)."""
+
+
+def run_key(run: dict) -> tuple[str, str, int]:
+    return run["algo"], run["lib"], int(run["seed"])
+
+
+def collected_runs(out: Path, updates: int) -> list[dict]:
+    """Every finished run of ``updates`` updates in ``out``: ``results.json``'s and each run
+    folder's ``result.json`` (written as the run ends, so that two processes sharing ``--out``,
+    e.g. one per library, see each other's runs); a run folder's entry wins."""
+    runs = {run_key(r): r for r in finished_runs(out / "results.json", updates)}
+    for path in sorted(out.glob(f"*_*_*/{RUN_RESULT}")):
+        run = json.loads(path.read_text())
+        if run.get("updates") == updates:
+            runs[run_key(run)] = run
+    return list(runs.values())
+
+
+def report_libs(results: list[dict], algos, libs) -> list[str]:
+    """The table's columns: the libraries asked for and any other with runs of ``algos``."""
+    present = {r["lib"] for r in results if r["algo"] in algos}
+    return [lib for lib in LIB_NAMES if lib in libs or lib in present]
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--dataset", required=True)
@@ -496,20 +525,25 @@ def _main(args) -> dict:
     runner = {"ours": run_ours, "d3rlpy": run_d3rlpy}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    results = finished_runs(out / "results.json", args.updates) if args.resume else []
-    done = {(r["algo"], r["lib"], r["seed"]) for r in results}
+    mine: dict[tuple, dict] = {}  # this invocation's runs
+
+    def results() -> list[dict]:
+        earlier = collected_runs(out, args.updates) if args.resume else []
+        return [r for r in earlier if run_key(r) not in mine] + list(mine.values())
+
     for algo in algos:
         for lib in libs:
             for seed in seeds:
-                if (algo, lib, seed) in done:
-                    continue
+                if args.resume and (algo, lib, seed) in {run_key(r) for r in results()}:
+                    continue  # finished here or by a process sharing --out
                 res = runner[lib](ds, algo, seed, args)
-                results.append(
-                    {"algo": algo, "lib": lib, "seed": seed, **res, "updates": args.updates}
-                )
-                atomic_write_json({"results": results}, out / "results.json")
-    report = {"results": results, "table": table(results, algos, libs)}
-    report["verdicts"] = verdicts(results, algos)
+                run = {"algo": algo, "lib": lib, "seed": seed, **res, "updates": args.updates}
+                mine[run_key(run)] = run
+                atomic_write_json(run, out / f"{lib}_{algo}_{seed}" / RUN_RESULT)
+                atomic_write_json({"results": results()}, out / "results.json")
+    runs = results()
+    report = {"results": runs, "table": table(runs, algos, report_libs(runs, algos, libs))}
+    report["verdicts"] = verdicts(runs, algos)
     if report["verdicts"]:
         report["table"] += "\n\n" + verdict_table(report["verdicts"])
     if args.cost_updates > 0:
