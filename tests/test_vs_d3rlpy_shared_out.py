@@ -4,6 +4,8 @@ under --resume, whichever process finished it."""
 
 import importlib.util
 import json
+import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -31,6 +33,8 @@ def fake_runs(monkeypatch):
 
     monkeypatch.setattr(vs_d3rlpy, "run_ours", runner("ours"))
     monkeypatch.setattr(vs_d3rlpy, "run_d3rlpy", runner("d3rlpy"))
+    # d3rlpy is an optional bench dependency: the install check only needs it importable
+    monkeypatch.setitem(sys.modules, "d3rlpy", types.ModuleType("d3rlpy"))
     return calls
 
 
