@@ -21,7 +21,8 @@ evaluation: ours from its checkpoint (``BaselineTrainer``: weights, optimiser, R
 d3rlpy's from its saved weights and optimiser states (``run_d3rlpy``). Each run writes its entry
 to ``DIR/<lib>_<algo>_<seed>/result.json`` as it ends, so two processes may share ``DIR`` with
 ``--resume``, one per library on its own core, and the one that ends last writes the table of
-both (``--libs ours`` and ``--libs d3rlpy`` side by side).
+both (``--libs ours`` and ``--libs d3rlpy`` side by side). ``--report-only`` trains nothing and
+writes the table and verdicts of the runs finished in ``DIR`` so far.
 """
 
 from __future__ import annotations
@@ -112,10 +113,14 @@ def check_arguments(args) -> tuple[list[str], list[str], list[int]]:
         )
     if args.env is not None:
         check_env_id("--env", args.env)
+    if args.report_only and not Path(args.out).is_dir():
+        raise ConfigError(
+            "--out", args.out, "no such folder to report on", "pass the --out of earlier runs"
+        )
     if "ours" in libs or args.cost_updates:
         for algo in algos:
             our_hparams(algo, args.task)
-    if "d3rlpy" in libs or args.cost_updates:
+    if ("d3rlpy" in libs and not args.report_only) or args.cost_updates:
         try:
             import d3rlpy  # noqa: F401
         except ImportError:
@@ -507,6 +512,11 @@ def main(argv: list[str] | None = None) -> dict:
         action="store_true",
         help="keep DIR/results.json's finished runs; continue killed ones from their last eval",
     )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="train nothing: the table and verdicts of the runs finished in --out",
+    )
     args = p.parse_args(argv)
     try:
         return _main(args)
@@ -528,11 +538,11 @@ def _main(args) -> dict:
     mine: dict[tuple, dict] = {}  # this invocation's runs
 
     def results() -> list[dict]:
-        earlier = collected_runs(out, args.updates) if args.resume else []
+        earlier = collected_runs(out, args.updates) if args.resume or args.report_only else []
         return [r for r in earlier if run_key(r) not in mine] + list(mine.values())
 
     for algo in algos:
-        for lib in libs:
+        for lib in [] if args.report_only else libs:
             for seed in seeds:
                 if args.resume and (algo, lib, seed) in {run_key(r) for r in results()}:
                     continue  # finished here or by a process sharing --out

@@ -76,3 +76,16 @@ def test_a_run_of_another_budget_is_not_taken_as_finished(halfcheetah_5k, tmp_pa
     (out / "ours_bc_0" / "result.json").write_text(json.dumps(run))
     vs_d3rlpy.main(_argv(path, out, "ours", seeds="0"))
     assert fake_runs == [("ours", "bc", 0)]  # 5 updates is not the 20 asked for: run again
+
+
+def test_report_only_trains_nothing(halfcheetah_5k, tmp_path, fake_runs, capsys):
+    path, _ = halfcheetah_5k
+    out = tmp_path / "out"
+    vs_d3rlpy.main(_argv(path, out, "ours", seeds="0"))  # ours seed 0 finished, d3rlpy none
+    report = vs_d3rlpy.main([*_argv(path, out, "ours,d3rlpy"), "--report-only"])
+    assert fake_runs == [("ours", "bc", 0)]  # the report ran nothing
+    assert "| bc | 40.0 / 50.0 (1 seed) | - |" in (out / "table.md").read_text()
+    assert [r["seed"] for r in report["results"]] == [0]
+    with pytest.raises(SystemExit) as exc:
+        vs_d3rlpy.main([*_argv(path, tmp_path / "nothing", "ours"), "--report-only"])
+    assert exc.value.code == 2 and "--out=" in capsys.readouterr().err
