@@ -203,15 +203,15 @@ class Baseline:
     """Per group, the loss's method computing only that group's terms (TD3+BC: ``actor_loss``,
     ``qvalue_loss``), so that a group not due at a step is not computed at all."""
     step_order: tuple[str, ...] = ()
-    obs_dim: int | None = None
-    """The observation size the networks read (set by :func:`make_baseline`)."""
-    action_dim: int | None = None
-    """The action size the networks read and write (set by :func:`make_baseline`)."""
     """Groups stepped in turn within an update, each on its own loss, backward and optimiser
     step, so that a later group reads the parameters an earlier one has just stepped (TD3+BC:
     ``("qvalue", "actor")``, the actor's loss against the updated critic, as in Fujimoto & Gu's
     ``TD3_BC.train``, CORL, d3rlpy and TorchRL's sota ``td3_bc``). Empty: one summed loss, one
     step (the references of IQL and CQL evaluate all their terms before any step)."""
+    obs_dim: int | None = None
+    """The observation size the networks read (set by :func:`make_baseline`)."""
+    action_dim: int | None = None
+    """The action size the networks read and write (set by :func:`make_baseline`)."""
 
 
 def _params(td_params) -> list[torch.nn.Parameter]:
@@ -242,8 +242,7 @@ def _check_sizes(obs_dim, action_dim, action_bounds) -> tuple[float, float]:
     """Positive dimensions and finite action bounds ``low < high``; returns the bounds."""
     positive_int("obs_dim", obs_dim, maximum=1_000_000)
     positive_int("action_dim", action_dim, maximum=1_000_000)
-    bounds = None if action_bounds is None else check_interval("action_bounds", action_bounds)
-    low, high = bounds or (math.nan, math.nan)
+    low, high = check_interval("action_bounds", action_bounds) or (math.nan, math.nan)
     if not (math.isfinite(low) and math.isfinite(high)):
         raise ConfigError(
             "action_bounds",
