@@ -23,20 +23,13 @@ CHOICES = {"conservative_estimator": ("cql_h", "torchrl")}
 """Hyper-parameters that name one of a few choices."""
 
 
-def check_hparams(
-    algo: str, hparams: Mapping, prefix: str = "algo.hparams", defaults: Mapping | None = None
-) -> None:
+def check_hparams(algo: str, hparams: Mapping, prefix: str = "algo.hparams") -> None:
     """A baseline's hyper-parameters, each of the type of its default (CORL's): switches
-    boolean, widths lists of ints >= 1, counts ints >= 1, learning rates > 0, others >= 0.
-    ``defaults``: the baseline's defaults (``None``: the algorithm registry's entry of ``algo``,
-    else CORL's, :data:`~torchrl_maple.baselines.DEFAULTS`)."""
-    from torchrl_maple.algorithms import algorithm_names, get_algorithm
+    boolean, widths lists of ints >= 1, counts ints >= 1, learning rates > 0, others >= 0."""
     from torchrl_maple.baselines.losses import DEFAULTS
     from torchrl_maple.configs.run import check_bool  # here: importing configs imports hydra
 
-    if defaults is None:
-        registered = algo in algorithm_names()
-        defaults = get_algorithm(algo).default_hparams() if registered else DEFAULTS.get(algo, {})
+    defaults = DEFAULTS.get(algo, {})  # the registry's view: built-in and registered algorithms
     for name, value in hparams.items():
         key, default = f"{prefix}.{name}", defaults.get(name)
         if name not in defaults:

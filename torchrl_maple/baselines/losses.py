@@ -233,7 +233,7 @@ def _hparams(name: str, overrides: dict | None) -> dict:
         raise ArgumentTypeError(
             "hparams", overrides, "must be a mapping of names to values", "e.g. {'tau': 0.005}"
         )
-    check_hparams(name, overrides or {}, prefix="hparams", defaults=hp)
+    check_hparams(name, overrides or {}, prefix="hparams")
     hp.update(overrides or {})
     return hp
 
