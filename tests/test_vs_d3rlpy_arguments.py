@@ -68,7 +68,10 @@ def test_missing_d3rlpy_is_reported_before_our_runs(dataset, tmp_path, monkeypat
 
 def test_task_settings_compose_for_every_algo():
     for algo in vs_d3rlpy.ALGOS:
-        assert isinstance(vs_d3rlpy.our_hparams(algo, "walker2d-medium"), dict)
+        assert "gamma" in vs_d3rlpy.our_hparams(algo, "walker2d-medium") or algo == "bc"
+    # the task's file over the algo's: CORL's hopper-medium IQL takes tau 0.001, the algo 0.005
+    assert vs_d3rlpy.our_hparams("iql", "hopper-medium")["tau"] == 0.001
+    assert vs_d3rlpy.our_hparams("iql", None)["tau"] == 0.005
 
 
 def test_comma_names_keeps_the_order_and_strips_spaces():
